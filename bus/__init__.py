@@ -1,0 +1,1 @@
+"""The blackboard bus: keys, envelopes, ownership, transports, conductor, participant runtime, R250."""
