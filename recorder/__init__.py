@@ -1,0 +1,1 @@
+"""Recording of runs to MCAP, reading them back, deterministic replay and Rerun views (DESIGN §7)."""

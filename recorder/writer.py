@@ -1,0 +1,257 @@
+"""The run recorder: writes one run's ticks, events, metadata and scenario files to an MCAP segment."""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import socket
+import sys
+import time
+from collections.abc import Mapping
+from datetime import datetime, timezone
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any
+
+from mcap.writer import CompressionType, IndexType, Writer
+
+from bus.codec import encode_value
+from bus.errors import ScenarioError
+from bus.keys import split_key
+from recorder.errors import RecordingError
+from recorder.layout import (ENCODING, EVENT_TOPICS, FINGERPRINT_TOPIC, FIXED_TOPICS, FORMAT, GRANT_TOPIC,
+                             LIBRARY, PROFILE, RUN_METADATA, SEGMENT_METADATA, SIDECAR, SUMMARY_METADATA,
+                             segment_path, segment_paths)
+from scenarios.loader import SCENARIOS_DIR
+from scenarios.model import Scenario
+
+#: Packages whose versions go into the metadata (fixed for a pinned environment).
+VERSIONED_PACKAGES = ("simrob", "numpy", "msgpack", "eclipse-zenoh", "trimesh", "mcap", "rerun-sdk")
+#: Chunks close at every flush (one per tick); this bound only splits a tick larger than it.
+CHUNK_SIZE_BYTES = 4 * 1024 * 1024
+#: Fixed so that equal calls give equal bytes; zstd at its default level is deterministic per version.
+COMPRESSION = CompressionType.ZSTD
+_MEDIA_TYPES = {".toml": "application/toml", ".dxf": "image/vnd.dxf", ".obj": "model/obj", ".stl": "model/stl",
+                ".json": "application/json", ".yaml": "application/yaml", ".yml": "application/yaml",
+                ".png": "image/png", ".pgm": "image/x-portable-graymap", ".txt": "text/plain",
+                ".mtl": "model/mtl"}
+_WALL_KEYS = ("wall_s", "host", "started_utc", "finished_utc")
+
+
+def package_versions() -> dict[str, str]:
+    """{package: version} of the packages a run's bytes depend on."""
+    found = {}
+    for name in VERSIONED_PACKAGES:
+        try:
+            found[name] = version(name)
+        except PackageNotFoundError:
+            found[name] = "not installed"
+    return found
+
+
+def _walk_strings(value: Any, field: str):
+    if isinstance(value, str):
+        yield field, value
+    elif isinstance(value, Mapping):
+        for key in value:
+            yield from _walk_strings(value[key], f"{field}.{key}")
+    elif isinstance(value, (list, tuple)):
+        for i, item in enumerate(value):
+            yield from _walk_strings(item, f"{field}[{i}]")
+
+
+def scenario_files(scenario: Scenario) -> dict[str, Path]:
+    """{name relative to the scenario folder: path} of the TOML and every file its tables name.
+
+    Strings in the sections, role params and event fields that name an existing file relative to
+    the scenario's folder count as references; an absolute path to a file is a ScenarioError,
+    because the recording could not carry it.
+    """
+    files = {scenario.path.name: scenario.path}
+    tables = [(name, scenario.sections[name]) for name in scenario.sections]
+    tables += [(f"roles.{spec.name}", spec.params) for spec in scenario.roles]
+    tables += [(f"events[{i}]", event.fields) for i, event in enumerate(scenario.events)]
+    for table_field, table in tables:
+        for field, text in _walk_strings(table, table_field):
+            if not text or "\n" in text or len(text) > 4096:
+                continue
+            candidate = scenario.directory / text
+            if not candidate.is_file():
+                continue
+            if Path(text).is_absolute():
+                raise ScenarioError(str(scenario.path), field, f"{text!r} is an absolute path",
+                                    "write it relative to the scenario file so recordings carry it")
+            files.setdefault(os.path.normpath(text).replace(os.sep, "/"), candidate)
+    return files
+
+
+def _media_type(name: str) -> str:
+    return _MEDIA_TYPES.get(Path(name).suffix.lower(), "application/octet-stream")
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, bytes):
+        return value.hex()
+    raise TypeError(f"a {type(value).__name__} cannot go into the recording's metadata; use JSON values")
+
+
+def _metadata_strings(values: Mapping[str, Any]) -> dict[str, str]:
+    """{key: JSON text} (bytes as hex), keys sorted: MCAP metadata holds strings only."""
+    return {key: json.dumps(values[key], sort_keys=True, default=_json_default) for key in sorted(values)}
+
+
+class RunWriter:
+    """One segment of a run's recording; the runtime calls write_tick/write_event/flush, then close.
+
+    path: the segment file (e.g. runs/<run_id>/run.mcap); roles: the run's role names. Everything
+    written is a function of the calls: log/publish times are sim ns, attachments carry time 0.
+    """
+
+    def __init__(self, path: Path, scenario: Scenario, run_id: str, roles: list[str], *,
+                 segment: int = 0, resumed_after_tick: int | None = None):
+        self.path = Path(path)
+        self.segment = segment
+        self.last_tick = resumed_after_tick
+        self.messages = 0
+        self.bytes = 0
+        self._closed = False
+        self._started_wall = time.time()
+        self._started_mono = time.monotonic()
+        files = scenario_files(scenario)
+        blobs = {name: files[name].read_bytes() for name in files}
+        source = ""
+        if scenario.path.resolve().is_relative_to(SCENARIOS_DIR):
+            source = scenario.path.resolve().relative_to(SCENARIOS_DIR).as_posix()
+        self.run_metadata = {
+            "format": FORMAT, "scenario": scenario.name, "scenario_file": scenario.path.name,
+            "scenario_source": source, "seed": scenario.seed, "run_id": run_id, "dt_s": scenario.dt_s,
+            "ticks": scenario.ticks, "roles": list(roles), "versions": package_versions(),
+            "attachments": {name: hashlib.sha256(blobs[name]).hexdigest() for name in blobs},
+        }
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._stream = open(self.path, "wb")
+        self._mcap = Writer(self._stream, chunk_size=CHUNK_SIZE_BYTES, compression=COMPRESSION,
+                            index_types=IndexType.ALL, enable_crcs=True, enable_data_crcs=True)
+        self._mcap.start(profile=PROFILE, library=LIBRARY)
+        self._mcap.add_metadata(RUN_METADATA, _metadata_strings(self.run_metadata))
+        self._mcap.add_metadata(SEGMENT_METADATA, _metadata_strings(
+            {"index": segment, "resumed_after_tick": resumed_after_tick}))
+        for name in blobs:
+            self._mcap.add_attachment(create_time=0, log_time=0, name=name, media_type=_media_type(name),
+                                      data=blobs[name])
+        self._channels: dict[str, int] = {}
+        for topic in FIXED_TOPICS:
+            self._channel(topic, {})
+        self._write_sidecar({"status": "recording"})
+
+    @classmethod
+    def resume(cls, run_dir: Path, scenario: Scenario, run_id: str, roles: list[str]) -> "RunWriter":
+        """Continue a run whose recorder died: a new segment after the last one on disk.
+
+        The new writer's `last_tick` is the last tick the earlier segments hold completely (None when
+        none): the runtime re-sends from the tick after it. Ticks written again are checked equal
+        by the reader.
+        """
+        from recorder.reader import RunReader
+
+        run_dir = Path(run_dir)
+        existing = segment_paths(run_dir)
+        if not existing:
+            raise RecordingError(str(run_dir), "no segment to resume (no run.mcap)",
+                                 "start a new recording with RunWriter(path, ...)")
+        reader = RunReader(run_dir, quiet=True)
+        if reader.metadata["run_id"] != run_id:
+            raise RecordingError(str(existing[0]), f"holds run {reader.metadata['run_id']!r}, not {run_id!r}",
+                                 "resume into the run's own folder")
+        last = reader.last_tick
+        return cls(segment_path(run_dir, len(existing)), scenario, run_id, roles,
+                   segment=len(existing), resumed_after_tick=last)
+
+    def _channel(self, topic: str, metadata: dict[str, str]) -> int:
+        channel_id = self._channels.get(topic)
+        if channel_id is None:
+            channel_id = self._mcap.register_channel(topic=topic, message_encoding=ENCODING, schema_id=0,
+                                                     metadata=metadata)
+            self._channels[topic] = channel_id
+        return channel_id
+
+    def _add(self, topic: str, sequence: int, sim_ns: int, data: bytes) -> None:
+        self._mcap.add_message(channel_id=self._channels[topic], log_time=sim_ns, publish_time=sim_ns,
+                               data=data, sequence=sequence)
+        self.messages += 1
+        self.bytes += len(data)
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise ValueError(f"{self.path}: the recording is closed")
+
+    def write_tick(self, tick: int, sim_ns: int, grant: bytes, writes: list[tuple[str, bytes]],
+                   fingerprint: bytes) -> None:
+        """One tick: the grant's bytes, the tick's ("role/entry", envelope bytes) sorted by key, the chain value.
+
+        sim_ns: the tick's sim time in ns (log and publish time of every message); fingerprint: 32 bytes.
+        """
+        self._check_open()
+        if self.last_tick is not None and tick <= self.last_tick:
+            raise ValueError(f"tick {tick} written after tick {self.last_tick}; ticks must increase")
+        if len(fingerprint) != 32:
+            raise ValueError(f"fingerprint of tick {tick} has {len(fingerprint)} bytes, not 32")
+        keys = [key for key, _ in writes]
+        if keys != sorted(set(keys)):
+            raise ValueError(f"writes of tick {tick} must be sorted by key without repeats")
+        self._add(GRANT_TOPIC, tick, sim_ns, bytes(grant))
+        for key, data in writes:
+            if key not in self._channels:
+                role, _ = split_key(key)
+                self._channel(key, {"role": role})
+            self._add(key, tick, sim_ns, bytes(data))
+        self._add(FINGERPRINT_TOPIC, tick, sim_ns, encode_value(bytes(fingerprint)))
+        self.last_tick = tick
+
+    def write_event(self, kind: str, tick: int, sim_ns: int, payload: dict) -> None:
+        """A swap or fault event at `tick` (payload: a canonical-encodable dict)."""
+        self._check_open()
+        if kind not in EVENT_TOPICS:
+            raise ValueError(f"event kind {kind!r} is not one of {sorted(EVENT_TOPICS)}")
+        self._add(EVENT_TOPICS[kind], tick, sim_ns, encode_value(dict(payload)))
+
+    def flush(self) -> None:
+        """Close the chunk in progress and hand everything to the OS: it survives a SIGKILL of this process."""
+        self._check_open()
+        self._mcap.flush()
+
+    def close(self, summary: dict, wall: dict | None = None) -> None:
+        """Write the summary (deterministic facts only) and the footer; wall-clock facts go to run.json."""
+        self._check_open()
+        misplaced = [key for key in _WALL_KEYS if key in summary]
+        if misplaced:
+            raise ValueError(f"summary keys {misplaced} are wall-clock facts; pass them as close(wall=...)")
+        self._mcap.add_metadata(SUMMARY_METADATA, _metadata_strings(summary))
+        self._mcap.finish()
+        self._stream.close()
+        self._closed = True
+        self._write_sidecar({"status": "closed", **(wall or {})})
+
+    def _write_sidecar(self, facts: dict) -> None:
+        sidecar = self.path.parent / SIDECAR
+        previous = {}
+        if sidecar.is_file():
+            try:
+                previous = json.loads(sidecar.read_text(encoding="utf-8"))
+            except (OSError, ValueError):
+                previous = {}
+        segments = previous.get("segments", {}) if previous.get("run_id") == self.run_metadata["run_id"] else {}
+        now = time.time()
+        segments[self.path.name] = {
+            "started_utc": datetime.fromtimestamp(self._started_wall, timezone.utc).isoformat(),
+            "wall_s": round(time.monotonic() - self._started_mono, 6),
+            "host": socket.gethostname(), "pid": os.getpid(), "python": sys.version.split()[0],
+            "platform": platform.platform(), "updated_utc": datetime.fromtimestamp(now, timezone.utc).isoformat(),
+            **facts,
+        }
+        body = {"run_id": self.run_metadata["run_id"], "scenario": self.run_metadata["scenario"],
+                "segments": segments}
+        tmp = sidecar.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(body, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+        os.replace(tmp, sidecar)
