@@ -1,9 +1,11 @@
 """Reads a run's MCAP segments back as one recording: metadata, attachments, ticks in order, events."""
 from __future__ import annotations
 
+import atexit
 import hashlib
 import json
 import os
+import shutil
 import struct
 import tempfile
 import warnings
@@ -216,7 +218,6 @@ class RunReader:
         self._take_after: list[int] = []
         self._counts: dict[str, int] = {}
         self._fingerprints: dict[int, bytes] = {}
-        self._tmp: tempfile.TemporaryDirectory | None = None
         self.last_tick: int | None = None
         self.fingerprint: bytes | None = None
         self.metadata: dict[str, Any] = {}
@@ -337,10 +338,12 @@ class RunReader:
             target.write_bytes(self.attachments[name])
         return base / self.metadata["scenario_file"]
 
-    def scenario(self):
-        """The recorded scenario, rebuilt from the attachments in a folder that lives as long as this reader."""
+    def scenario(self, directory: Path | None = None):
+        """The recorded scenario, rebuilt from the attachments in `directory` (default: a temporary
+        folder removed when the process exits)."""
         from scenarios.loader import load_scenario
 
-        if self._tmp is None:
-            self._tmp = tempfile.TemporaryDirectory(prefix="simrob-replay-")
-        return load_scenario(self.extract(Path(self._tmp.name)))
+        if directory is None:
+            directory = Path(tempfile.mkdtemp(prefix="simrob-recording-"))
+            atexit.register(shutil.rmtree, directory, True)
+        return load_scenario(self.extract(directory))

@@ -1,0 +1,140 @@
+"""The run writer: equal calls give equal bytes, files pass the mcap library's CRC checks, bad calls fail.
+
+    synthetic ticks --write_tick/flush--> run.mcap (+ run.json sidecar) --mcap reader / RunReader--> same data
+"""
+from __future__ import annotations
+
+import json
+import socket
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import NonSeekingReader, make_reader
+
+from bus.codec import decode_value
+from bus.errors import ScenarioError
+from recorder import synthetic
+from recorder.reader import RunReader
+from recorder.writer import RunWriter
+from scenarios.loader import load_scenario
+
+
+def record(run_dir: Path, scenario, count: int = 30, close: bool = True) -> Path:
+    writer = RunWriter(run_dir / "run.mcap", scenario, "run-a", ["world", "localizer"])
+    for item in synthetic.ticks(count):
+        writer.write_tick(item.tick, item.sim_ns, item.grant, item.writes, item.fingerprint)
+        if item.tick == 3:
+            writer.write_event("swap", 3, item.sim_ns, {"role": "localizer", "impl": "x:Y"})
+        writer.flush()
+    if close:
+        writer.close({"ticks": count, "fingerprint": item.fingerprint}, wall={"wall_s": 1.5})
+    return run_dir / "run.mcap"
+
+
+@pytest.fixture
+def scenario(tmp_path):
+    return synthetic.write_scenario(tmp_path / "scenario")
+
+
+def test_equal_calls_give_byte_identical_files(tmp_path, scenario):
+    first = record(tmp_path / "a", scenario)
+    time.sleep(0.01)
+    second = record(tmp_path / "b", load_scenario(scenario.path))
+    assert first.read_bytes() == second.read_bytes()
+    assert socket.gethostname().encode() not in first.read_bytes()
+    assert json.loads((tmp_path / "a" / "run.json").read_text())["segments"]["run.mcap"]["wall_s"] == 1.5
+
+
+def test_a_different_tick_changes_the_bytes(tmp_path, scenario):
+    first = record(tmp_path / "a", scenario, count=30)
+    second = record(tmp_path / "b", scenario, count=31)
+    assert first.read_bytes() != second.read_bytes()
+
+
+def test_file_passes_mcap_reader_with_crc_validation(tmp_path, scenario):
+    path = record(tmp_path / "a", scenario, count=20)
+    expected = list(synthetic.ticks(20))
+    with open(path, "rb") as handle:
+        reader = make_reader(handle, validate_crcs=True)
+        assert reader.get_header().profile == "simrob"
+        messages = list(reader.iter_messages(log_time_order=False))
+        summary = reader.get_summary()
+        attachments = {a.name: a.data for a in reader.iter_attachments()}
+        metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert summary.statistics.chunk_count == 20  # one chunk per flushed tick
+    assert all(c.message_encoding == "msgpack" for c in summary.channels.values())
+    topics = [c.topic for c in summary.channels.values()]
+    assert topics[:4] == ["clock/grant", "clock/fingerprint", "events/swap", "events/fault"]
+    assert set(topics[4:]) == {"world/truth", "world/ranges", "localizer/estimate", "localizer/particles"}
+    assert all(m.log_time == m.publish_time == expected[m.sequence].sim_ns for _, _, m in messages)
+    grants = [m for _, c, m in messages if c.topic == "clock/grant"]
+    assert [m.data for m in grants] == [t.grant for t in expected]
+    truth = [m.data for _, c, m in messages if c.topic == "world/truth"]
+    assert truth == [dict(t.writes)["world/truth"] for t in expected]
+    assert attachments["scenario.toml"] == scenario.path.read_bytes()
+    assert attachments["plans/plan.txt"] == (scenario.directory / "plans" / "plan.txt").read_bytes()
+    assert json.loads(metadata["simrob.run"]["seed"]) == 7
+    assert json.loads(metadata["simrob.summary"]["ticks"]) == 20
+    with open(path, "rb") as handle:  # the streaming reader also checks the data section CRC
+        assert sum(1 for _ in NonSeekingReader(handle, validate_crcs=True).iter_messages()) == len(messages)
+
+
+def test_reader_gives_back_what_was_written(tmp_path, scenario):
+    record(tmp_path / "a", scenario, count=12)
+    reader = RunReader(tmp_path / "a")
+    expected = list(synthetic.ticks(12))
+    got = list(reader.ticks())
+    assert [(t.tick, t.sim_ns, t.grant, t.writes, t.fingerprint) for t in got] == \
+        [(t.tick, t.sim_ns, t.grant, t.writes, t.fingerprint) for t in expected]
+    assert reader.fingerprint == expected[-1].fingerprint and reader.complete and reader.warnings == []
+    assert reader.metadata["scenario"] == "synthetic" and reader.metadata["roles"] == ["world", "localizer"]
+    assert reader.summary == {"ticks": 12, "fingerprint": expected[-1].fingerprint.hex()}
+    assert [(e.kind, e.tick, e.payload) for e in reader.events()] == [("swap", 3, {"impl": "x:Y", "role": "localizer"})]
+    assert reader.channels()["localizer/particles"] == 6 and reader.channels()["clock/grant"] == 12
+    assert got[2].values()["world/ranges"]["ranges_m"].shape == (16,)
+    rebuilt = reader.scenario()
+    assert rebuilt.path.read_bytes() == scenario.path.read_bytes()
+    assert rebuilt.resolve(rebuilt.section("maps")["plan"]).read_text() == "wall 0 0 10 0\n"
+    assert decode_value(got[0].grant)["tick"] == 0
+
+
+def test_files_outside_the_scenario_folder_are_carried(tmp_path):
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    (shared / "mesh.obj").write_text("v 0 0 0\n")
+    folder = tmp_path / "deep" / "scenario"
+    folder.mkdir(parents=True)
+    (folder / "scenario.toml").write_text(
+        '[run]\nname = "far"\nseed = 1\ndt_s = 0.1\nticks = 2\n'
+        '[roles.world]\nimpl = "bus.participant:Participant"\n[world]\nmesh = "../../shared/mesh.obj"\n')
+    scenario = load_scenario(folder / "scenario.toml")
+    record(tmp_path / "run", scenario, count=2)
+    rebuilt = RunReader(tmp_path / "run").scenario()
+    assert rebuilt.resolve(rebuilt.section("world")["mesh"]).read_text() == "v 0 0 0\n"
+
+
+def test_absolute_file_paths_in_a_scenario_are_refused(tmp_path):
+    mesh = tmp_path / "mesh.obj"
+    mesh.write_text("v 0 0 0\n")
+    (tmp_path / "scenario.toml").write_text(
+        '[run]\nname = "abs"\nseed = 1\ndt_s = 0.1\nticks = 2\n'
+        f'[roles.world]\nimpl = "bus.participant:Participant"\n[world]\nmesh = "{mesh}"\n')
+    with pytest.raises(ScenarioError, match="world.mesh"):
+        RunWriter(tmp_path / "run" / "run.mcap", load_scenario(tmp_path / "scenario.toml"), "r", ["world"])
+
+
+def test_bad_calls_are_refused(tmp_path, scenario):
+    writer = RunWriter(tmp_path / "run.mcap", scenario, "r", ["world"])
+    item = next(synthetic.ticks(1))
+    with pytest.raises(ValueError, match="sorted"):
+        writer.write_tick(0, 0, item.grant, list(reversed(item.writes)), item.fingerprint)
+    with pytest.raises(ValueError, match="32"):
+        writer.write_tick(0, 0, item.grant, item.writes, b"short")
+    writer.write_tick(0, 0, item.grant, item.writes, item.fingerprint)
+    with pytest.raises(ValueError, match="increase"):
+        writer.write_tick(0, 0, item.grant, item.writes, item.fingerprint)
+    with pytest.raises(ValueError, match="kind"):
+        writer.write_event("reboot", 0, 0, {})
+    with pytest.raises(ValueError, match="wall"):
+        writer.close({"wall_s": 3.0})
