@@ -320,8 +320,11 @@ class RunReader:
         return dict(sorted(self._counts.items()))
 
     def fingerprint_at(self, tick: int) -> bytes | None:
-        """The chain value after `tick`, None when the tick is not recorded."""
-        return self._fingerprints.get(tick)
+        """The chain value after the last recorded tick <= `tick` (empty ticks are skipped), None before any."""
+        if tick in self._fingerprints:
+            return self._fingerprints[tick]
+        earlier = [t for t in self._fingerprints if t <= tick]
+        return self._fingerprints[max(earlier)] if earlier else None
 
     def extract(self, directory: Path) -> Path:
         """Write the scenario's files into `directory` as they lay beside the TOML; returns the TOML's path."""

@@ -1,0 +1,172 @@
+"""Replay: record A, then re-run A with every role live, with each role alone live, and with a changed role.
+
+    walker (every tick) --pose--> sensor (every 2nd tick) --reading--> filter (woken by sensor/reading)
+    director publishes [[events]]; recorder persists every tick to run.mcap
+
+    record(A) == record(A) byte for byte; replay(A).fingerprint == A.fingerprint for any live set;
+    a filter that drifts from tick 30 on is caught at the first filter step >= 30 on filter/estimate.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from bus.participant import Participant
+from recorder.errors import RecordingError
+from recorder.reader import RunReader
+from recorder.replay import max_abs_difference, replay
+from recorder.writer import RunWriter
+from scenarios.loader import load_scenario
+
+bus_inproc = pytest.importorskip("bus.inproc")
+
+TOML = """\
+[run]
+name = "replay-check"
+seed = 11
+dt_s = 0.1
+ticks = 60
+
+[roles.walker]
+impl = "test_recorder_replay:Walker"
+
+[roles.sensor]
+impl = "test_recorder_replay:Sensor"
+period = 2
+
+[roles.filter]
+impl = "test_recorder_replay:Filter"
+
+[[events]]
+at_tick = 20
+action = "note"
+text = "a third of the way"
+"""
+
+
+class Walker(Participant):
+    """A random walk: pose {x_m, y_m} and a heading array, every tick."""
+
+    period = 1
+
+    def setup(self, ctx) -> None:
+        self.rng, self.x_m, self.y_m = ctx.rng, 0.0, 0.0
+
+    def step(self, tick: int, bb) -> dict[str, Any]:
+        self.x_m += self.rng.normal(0.0, 0.1)
+        self.y_m += self.rng.uniform() - 0.5
+        return {"pose": {"x_m": self.x_m, "y_m": self.y_m}, "heading": self.rng.uniform_array(3)}
+
+
+class Sensor(Participant):
+    """Every second tick: a noisy reading of the walker's pose, an array (2,)."""
+
+    period = 2
+    reads = ("walker/pose",)
+
+    def setup(self, ctx) -> None:
+        self.rng = ctx.rng
+
+    def step(self, tick: int, bb) -> dict[str, Any]:
+        pose = bb.get("walker/pose", {"x_m": 0.0, "y_m": 0.0})
+        noise = self.rng.normal_array(2, 0.0, 0.05)
+        return {"reading": np.array([pose["x_m"], pose["y_m"]]) + noise}
+
+
+class Filter(Participant):
+    """Woken by each new reading: a running mean of readings, {"mean": (2,), "count": int}."""
+
+    period = None
+    reads = ("sensor/reading",)
+    wakes_on = ("sensor/reading",)
+
+    def setup(self, ctx) -> None:
+        self.total, self.count = np.zeros(2), 0
+
+    def step(self, tick: int, bb) -> dict[str, Any]:
+        self.total = self.total + bb["sensor/reading"]
+        self.count += 1
+        return {"estimate": {"mean": self.total / self.count, "count": self.count}}
+
+
+class DriftingFilter(Filter):
+    """The filter with a bug that appears at tick 30: its mean drifts by 1 mm."""
+
+    def step(self, tick: int, bb) -> dict[str, Any]:
+        out = super().step(tick, bb)
+        if tick >= 30:
+            out["estimate"]["mean"] = out["estimate"]["mean"] + 0.001
+        return out
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("replay")
+    (folder / "scenario.toml").write_text(TOML, encoding="utf-8")
+    scenario = load_scenario(folder / "scenario.toml")
+    paths = []
+    for name in ("a", "b"):
+        writer = RunWriter(folder / name / "run.mcap", scenario, "replay-check", list(scenario.role_names))
+        result = bus_inproc.run_scenario(scenario, sinks=[writer], run_id="replay-check")
+        paths.append(folder / name)
+    return paths, result
+
+
+def test_two_recordings_are_byte_identical(recording):
+    (a, b), result = recording
+    assert (a / "run.mcap").read_bytes() == (b / "run.mcap").read_bytes()
+    reader = RunReader(a)
+    assert reader.fingerprint.hex() == result.fingerprint
+    assert reader.channels()["director/events"] >= 1 and reader.complete
+
+
+def test_replay_with_every_role_live_reproduces_the_fingerprint(recording):
+    (a, _), result = recording
+    replayed = replay(a)
+    assert replayed.equal and replayed.first_divergence is None
+    assert replayed.fingerprint == result.fingerprint and replayed.played == ()
+    assert replayed.ticks == result.ticks
+
+
+@pytest.mark.parametrize("role", ["walker", "sensor", "filter", "director"])
+def test_replay_with_one_role_live_reproduces_the_fingerprint(recording, role):
+    (a, _), result = recording
+    replayed = replay(a, live=[role])
+    assert replayed.live == (role,) and role not in replayed.played
+    assert replayed.equal, replayed.first_divergence
+    assert replayed.fingerprint == result.fingerprint
+
+
+def test_replay_until_a_tick_stops_there(recording):
+    (a, _), _ = recording
+    replayed = replay(a, live=["filter"], until=25)
+    reader = RunReader(a)
+    assert replayed.equal and replayed.last_tick == 25
+    assert replayed.fingerprint == reader.fingerprint_at(25).hex() != reader.fingerprint.hex()
+
+
+def test_a_changed_role_is_caught_at_the_right_tick_and_key(recording):
+    (a, _), _ = recording
+    replayed = replay(a, live=["filter"], impl_overrides={"filter": "test_recorder_replay:DriftingFilter"})
+    assert not replayed.equal
+    divergence = replayed.first_divergence
+    assert (divergence.tick, divergence.key, divergence.role) == (31, "filter/estimate", "filter")
+    assert replayed.differing == {"filter/estimate": 15}  # woken at ticks 1, 3, ..., 59: 31..59 drift
+    assert replayed.max_abs_difference["filter/estimate"] == pytest.approx(0.001)
+
+
+def test_bad_replay_requests_are_errors(recording):
+    (a, _), _ = recording
+    with pytest.raises(RecordingError, match="no role 'radar'"):
+        replay(a, live=["radar"])
+    with pytest.raises(RecordingError, match="not live"):
+        replay(a, live=["walker"], impl_overrides={"filter": "test_recorder_replay:DriftingFilter"})
+
+
+def test_max_abs_difference():
+    assert max_abs_difference({"a": np.array([1.0, 2.0])}, {"a": np.array([1.0, 2.5])}) == 0.5
+    assert max_abs_difference([1, "x"], [3, "x"]) == 2.0
+    assert max_abs_difference({"a": 1}, {"b": 1}) is None
+    assert max_abs_difference(np.zeros(2), np.zeros(3)) is None
