@@ -1,0 +1,70 @@
+"""What every localizer reports: dispersion, grouped share, the localized rule, the estimate entry."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class LocalizedRule:
+    """Thesis §7.1.1: localized when probability > probability, dispersion < dispersion_m and grouped share
+    >= grouped held for more than `cycles` cycles in a row. group_similarity / group_radius_m define
+    the group (see `dispersion`)."""
+
+    probability: float = 0.90
+    dispersion_m: float = 0.02
+    grouped: float = 0.90
+    cycles: int = 10
+    group_similarity: float = 0.90
+    group_radius_m: float = 0.05
+
+    def holds(self, probability: float, dispersion_m: float, grouped: float) -> bool:
+        return probability > self.probability and dispersion_m < self.dispersion_m and grouped >= self.grouped
+
+
+def dispersion(xy: np.ndarray, similarity: np.ndarray, best: int, rule: LocalizedRule) -> tuple[float, float]:
+    """(N, 2) positions, (N,) similarities, index of the best particle -> (dispersion_m, grouped share).
+
+    The group is the particles with similarity >= rule.group_similarity. Dispersion is their mean
+    distance to the best particle (an O(N) stand-in for the mean distance among them; all particles
+    when the group is empty). Grouped share is the fraction of all N particles that are in the group
+    and within rule.group_radius_m of the best particle.
+    """
+    d = np.sqrt((xy[:, 0] - xy[best, 0]) ** 2 + (xy[:, 1] - xy[best, 1]) ** 2)
+    group = similarity >= rule.group_similarity
+    spread = float(d[group].mean()) if group.any() else float(d.mean())
+    grouped = float(np.count_nonzero(group & (d <= rule.group_radius_m))) / xy.shape[0]
+    return spread, grouped
+
+
+class RuleTracker:
+    """Counts the cycles in a row the localized rule has held."""
+
+    def __init__(self, rule: LocalizedRule):
+        self.rule = rule
+        self.streak = 0
+
+    def update(self, probability: float, dispersion_m: float, grouped: float) -> bool:
+        self.streak = self.streak + 1 if self.rule.holds(probability, dispersion_m, grouped) else 0
+        return self.localized
+
+    @property
+    def localized(self) -> bool:
+        return self.streak > self.rule.cycles
+
+
+def estimate_entry(pose: np.ndarray, probability: float, dispersion_m: float, grouped: float,
+                   tracker: RuleTracker) -> dict:
+    """The `localizer/estimate` entry (all finite)."""
+    return {"x_m": float(pose[0]), "y_m": float(pose[1]), "theta_rad": float(pose[2]),
+            "probability": float(probability), "dispersion_m": float(dispersion_m), "grouped": float(grouped),
+            "localized": bool(tracker.localized), "cycles_localized": int(tracker.streak)}
+
+
+def decimate(particles: np.ndarray, limit: int = 500) -> np.ndarray:
+    """(N, 4) -> at most `limit` rows, evenly strided (best first when sorted)."""
+    if particles.shape[0] <= limit:
+        return np.ascontiguousarray(particles, dtype=np.float64)
+    index = (np.arange(limit) * particles.shape[0]) // limit
+    return np.ascontiguousarray(particles[index], dtype=np.float64)

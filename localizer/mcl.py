@@ -1,0 +1,173 @@
+"""The thesis's Monte Carlo localizer (§6.2.3): similarity of simulated and real sonar readings, roulette
+resampling, relocalization, dispersion and the distance filter. Plain arrays in and out.
+
+Similarity (how the distance W_p becomes a number in [0, 1]): with U_p the sensors particle p uses
+(all finite real readings, minus those its distance filter drops),
+
+    W_p   = sqrt( Σ_{s∈U_p} (SR_s − SS_ps)² )                       (the thesis's formula)
+    W_max = sqrt( Σ_{s∈U_p} (max_m_s − min_m_s)² )                  (the largest W the sensors allow)
+    sim_p = 1 − W_p / W_max                                         (1: identical, 0: as far as possible)
+
+A particle off the enclosed map area, or with no usable sensor, gets similarity 0. The estimate is
+the most similar particle and its probability is its similarity.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from localizer.estimate import LocalizedRule, RuleTracker, dispersion
+from localizer.motion import Kinematics, move, wrap
+from localizer.sensor_model import SensorModel, sensor_origins
+from maps.polygon_map import FreeGrid
+
+TWO_PI = 2.0 * np.pi
+
+
+@dataclass(frozen=True)
+class MCLParams:
+    """Every threshold of the thesis's localizer, with its value as default (§7.1: 77%, 30%, 95%).
+
+    relocalize_below: best probability under which the worst `relocalize_fraction` particles are
+    re-drawn uniformly. filter_above: particles whose probability (from the previous cycle) exceeds it
+    run the distance filter, which drops sensor s when SS_s − SR_s > filter_margin_m + filter_margin_frac · SS_s
+    (the real reading much shorter than the map predicts: an unmapped obstacle).
+    """
+
+    n_particles: int = 500
+    relocalize_below: float = 0.77
+    relocalize_fraction: float = 0.30
+    distance_filter: bool = True
+    filter_above: float = 0.95
+    filter_margin_m: float = 0.03
+    filter_margin_frac: float = 0.15
+    rule: LocalizedRule = field(default_factory=LocalizedRule)
+
+
+@dataclass
+class Update:
+    """The outcome of one sensor update: estimate pose (3,), probability, dispersion_m, grouped share,
+    whether a relocalization re-draw happened, and the best particle's dropped sensors."""
+
+    pose: np.ndarray
+    probability: float
+    dispersion_m: float
+    grouped: float
+    relocalized: bool
+    filtered: np.ndarray          # (k,) int64 sensor indices
+    filtered_readings_m: np.ndarray  # (k,)
+    filtered_points_m: np.ndarray    # (k, 2) where those readings hit, on the map frame
+
+
+class ThesisMCL:
+    """Particles (N, 4): x_m, y_m, theta_rad, probability, kept sorted by decreasing probability.
+
+    model simulates the sensors; free samples uniform poses (relocalization, uniform start); inside is
+    the enclosed map area (particles outside it get similarity 0); rng is an R250 stream.
+    """
+
+    def __init__(self, model: SensorModel, free: FreeGrid, inside: FreeGrid, kinematics: Kinematics,
+                 params: MCLParams, rng: Any):
+        self.model, self.free, self.inside, self.kinematics, self.params, self.rng = \
+            model, free, inside, kinematics, params, rng
+        self.particles = np.zeros((params.n_particles, 4))
+        self.tracker = RuleTracker(params.rule)
+        layout = model.layout
+        self._span2 = (layout.max_m - layout.min_m) ** 2
+
+    # --- initial spread -----------------------------------------------------------------------
+    def init_known(self, x_m: float, y_m: float, theta_rad: float, pos_std_m: float, theta_std_rad: float,
+                   probability: float = 0.0) -> None:
+        """Particles normally spread around a known pose, all with the given probability."""
+        n = self.params.n_particles
+        noise = np.asarray(self.rng.normal_array(3 * n, 0.0, 1.0)).reshape(3, n)
+        self.particles = np.column_stack([x_m + pos_std_m * noise[0], y_m + pos_std_m * noise[1],
+                                          wrap(theta_rad + theta_std_rad * noise[2]), np.full(n, probability)])
+        self.tracker.streak = 0
+
+    def init_uniform(self, within: np.ndarray | None = None) -> None:
+        """Particles uniform over the free space (or over the free cells flagged in `within`, flat bool)."""
+        self.particles = self._uniform(self.params.n_particles, within)
+        self.tracker.streak = 0
+
+    def _uniform(self, n: int, within: np.ndarray | None = None) -> np.ndarray:
+        xy = self.free.sample(self.rng, n, within)
+        theta = np.asarray(self.rng.uniform_array(n)) * TWO_PI - np.pi
+        return np.column_stack([xy, theta, np.zeros(n)])
+
+    # --- the cycle ----------------------------------------------------------------------------
+    def motion(self, encoders: Mapping[str, float], dt_s: float) -> None:
+        """Move every particle by one encoder reading through the kinematic model, with noise."""
+        self.particles = move(self.particles, encoders, dt_s, self.kinematics, self.rng)
+
+    def similarity(self, readings_m: np.ndarray, poses: np.ndarray, prior: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(S,) real readings (NaN = unusable), (N, 3) poses, (N,) prior probabilities ->
+        (N,) similarity, (N, S) bool used sensors, (N, S) simulated readings."""
+        p = self.params
+        simulated = self.model.simulate(poses)
+        usable = np.isfinite(readings_m)
+        real = np.where(usable, readings_m, 0.0)
+        used = np.broadcast_to(usable, simulated.shape).copy()
+        if p.distance_filter:
+            selected = prior > p.filter_above
+            short = (simulated - real[None, :]) > (p.filter_margin_m + p.filter_margin_frac * simulated)
+            used &= ~(short & selected[:, None])
+        diff = np.where(used, real[None, :] - simulated, 0.0)
+        w = np.sqrt((diff * diff).sum(axis=1))
+        w_max = np.sqrt(np.where(used, self._span2[None, :], 0.0).sum(axis=1))
+        ok = (w_max > 0) & self.inside.is_free(poses[:, :2])
+        sim = np.where(ok, 1.0 - w / np.where(w_max > 0, w_max, 1.0), 0.0)
+        return np.clip(sim, 0.0, 1.0), used, simulated
+
+    def resample(self, sim: np.ndarray) -> np.ndarray:
+        """Roulette selection on the accumulated similarity (thesis: WA_p = Σ_{i>p} W_i, R uniform in
+        [0, TW), take the particle with the largest WA below R); particles given sorted by decreasing sim.
+        Returns (N,) indices into the sorted set."""
+        n = sim.shape[0]
+        cumulative = np.cumsum(sim)
+        total = cumulative[-1]
+        if not total > 0:
+            return np.arange(n)
+        r = np.asarray(self.rng.uniform_array(n)) * total
+        # WA_p < R  <=>  cumulative_p > TW - R ; the largest such WA is the first such p
+        return np.minimum(np.searchsorted(cumulative, total - r, side="right"), n - 1)
+
+    def update(self, readings_m: np.ndarray) -> Update:
+        """One sensor update with (S,) real readings (NaN for an unusable sensor): similarity, sorting,
+        resampling, estimate, relocalization, dispersion, the localized rule."""
+        p = self.params
+        readings_m = np.asarray(readings_m, dtype=np.float64)
+        sim, used, simulated = self.similarity(readings_m, self.particles[:, :3], self.particles[:, 3])
+        order = np.argsort(-sim, kind="stable")
+        particles = np.column_stack([self.particles[order, :3], sim[order]])
+        used, simulated = used[order], simulated[order]
+        chosen = self.resample(particles[:, 3])
+        particles, used, simulated = particles[chosen], used[chosen], simulated[chosen]
+        order = np.argsort(-particles[:, 3], kind="stable")
+        particles, used, simulated = particles[order], used[order], simulated[order]
+        best_pose, best_probability = particles[0, :3].copy(), float(particles[0, 3])
+        filtered = np.flatnonzero(np.isfinite(readings_m) & ~used[0])
+        relocalized = best_probability < p.relocalize_below
+        if relocalized:
+            k = int(round(p.relocalize_fraction * particles.shape[0]))
+            if k:
+                particles[-k:] = self._uniform(k)
+        self.particles = particles
+        spread, grouped = dispersion(particles[:, :2], particles[:, 3], 0, p.rule)
+        self.tracker.update(best_probability, spread, grouped)
+        ox, oy = sensor_origins(best_pose[None, :], self.model.layout)
+        angle = best_pose[2] + self.model.layout.yaw_rad[filtered]
+        hits = readings_m[filtered]
+        points = np.column_stack([ox[0, filtered] + hits * np.cos(angle), oy[0, filtered] + hits * np.sin(angle)])
+        return Update(best_pose, best_probability, spread, grouped, relocalized, filtered.astype(np.int64),
+                      hits, points.reshape(-1, 2))
+
+    # --- checkpoint ---------------------------------------------------------------------------
+    def state(self) -> dict:
+        return {"particles": self.particles.copy(), "streak": int(self.tracker.streak)}
+
+    def restore(self, state: Mapping[str, Any]) -> None:
+        self.particles = np.array(state["particles"], dtype=np.float64).reshape(-1, 4)
+        self.tracker.streak = int(state["streak"])

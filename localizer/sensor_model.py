@@ -1,0 +1,231 @@
+"""Simulated range sensors on the polygonal map for many particles: exact ray–segment cast and a range table.
+
+A sensor reading is the shortest of its rays (at the centres of n equal parts of the aperture), clipped to
+[min_m, max_m]; max_m when no wall is hit. Only + - * / sqrt sin cos floor on float64: the same bits on
+every CPU.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+TWO_PI = 2.0 * math.pi
+MM_PER_M = 1000.0
+
+
+@dataclass(frozen=True)
+class SensorLayout:
+    """Range sensors on the robot, arrays of shape (S,): pose on the robot (x_m, y_m, yaw_rad), aperture_rad,
+    n_rays, min_m, max_m, error (relative standard error of a reading)."""
+
+    x_m: np.ndarray
+    y_m: np.ndarray
+    yaw_rad: np.ndarray
+    aperture_rad: np.ndarray
+    n_rays: np.ndarray
+    min_m: np.ndarray
+    max_m: np.ndarray
+    error: np.ndarray
+
+    @property
+    def n_sensors(self) -> int:
+        return int(self.x_m.shape[0])
+
+    @property
+    def ray_sensor(self) -> np.ndarray:
+        """(R,) int64: the sensor of each ray; rays of one sensor are contiguous."""
+        return np.repeat(np.arange(self.n_sensors), self.n_rays.astype(np.int64))
+
+    @property
+    def ray_offset_rad(self) -> np.ndarray:
+        """(R,) each ray's direction relative to the robot heading: sensor yaw + its place in the aperture."""
+        out = []
+        for s in range(self.n_sensors):
+            n = int(self.n_rays[s])
+            frac = (np.arange(n) + 0.5) / n - 0.5     # the centres of n equal parts of the cone
+            out.append(self.yaw_rad[s] + frac * self.aperture_rad[s])
+        return np.concatenate(out)
+
+    @property
+    def ray_starts(self) -> np.ndarray:
+        """(S,) index of each sensor's first ray (for np.minimum.reduceat)."""
+        counts = self.n_rays.astype(np.int64)
+        return np.concatenate([[0], np.cumsum(counts)[:-1]])
+
+    @staticmethod
+    def ring(n: int = 16, radius_m: float = 0.0, aperture_rad: float = math.radians(30), n_rays: int = 5,
+             min_m: float = 0.01, max_m: float = 1.0, error: float = 0.05) -> "SensorLayout":
+        """n sensors evenly around the robot (the thesis's ring: 16 sonars every 22.5°)."""
+        yaw = np.arange(n) * (TWO_PI / n)
+        return SensorLayout(radius_m * np.cos(yaw), radius_m * np.sin(yaw), yaw, np.full(n, aperture_rad),
+                            np.full(n, n_rays, dtype=np.int64), np.full(n, min_m), np.full(n, max_m),
+                            np.full(n, error))
+
+
+def sensor_origins(poses: np.ndarray, layout: SensorLayout) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 3) poses (x_m, y_m, theta_rad) -> sensor origins x, y of shape (N, S) in metres."""
+    c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+    ox = poses[:, 0:1] + c * layout.x_m[None, :] - s * layout.y_m[None, :]
+    oy = poses[:, 1:2] + s * layout.x_m[None, :] + c * layout.y_m[None, :]
+    return ox, oy
+
+
+def cast_segments(ox: np.ndarray, oy: np.ndarray, angle_rad: np.ndarray, segments_m: np.ndarray,
+                  max_m: float, chunk: int = 1 << 21) -> np.ndarray:
+    """Exact ray–segment cast: rays (R,) from (ox, oy) at angle_rad -> (R,) distance to the first wall,
+    max_m when none is hit within it. segments_m (M, 4). Works in chunks of `chunk` ray–segment pairs."""
+    n = ox.shape[0]
+    out = np.full(n, float(max_m))
+    if segments_m.shape[0] == 0 or n == 0:
+        return out
+    ax, ay = segments_m[:, 0][None, :], segments_m[:, 1][None, :]
+    ex, ey = (segments_m[:, 2] - segments_m[:, 0])[None, :], (segments_m[:, 3] - segments_m[:, 1])[None, :]
+    dxs, dys = np.cos(angle_rad), np.sin(angle_rad)
+    step = max(1, chunk // segments_m.shape[0])
+    for a in range(0, n, step):
+        b = min(n, a + step)
+        dx, dy = dxs[a:b, None], dys[a:b, None]
+        wx, wy = ax - ox[a:b, None], ay - oy[a:b, None]
+        denom = dx * ey - dy * ex
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (wx * ey - wy * ex) / denom
+            u = (wx * dy - wy * dx) / denom
+        hit = (denom != 0) & (t >= 0) & (u >= 0) & (u <= 1)
+        t = np.where(hit, t, np.inf)
+        out[a:b] = np.minimum(t.min(axis=1), max_m)
+    return out
+
+
+class RangeTable:
+    """Precomputed ray lengths over (x, y, theta): table[ix, iy, k] = distance in mm (uint16) from the centre
+    of cell (ix, iy) along angle k * 2π / n_theta to the first wall, capped at max_m.
+
+    Built exactly (the distance is linear in the cell centre for a fixed angle and segment), once per map.
+    """
+
+    def __init__(self, segments_m: np.ndarray, bounds_m: tuple[float, float, float, float], max_m: float,
+                 cell_m: float = 0.01, n_theta: int = 360):
+        if max_m * MM_PER_M >= 65535:
+            raise ValueError(f"max range {max_m} m does not fit the uint16 millimetre table (< 65.5 m)")
+        self.cell_m, self.n_theta, self.max_m = float(cell_m), int(n_theta), float(max_m)
+        self.origin_m = (float(bounds_m[0]), float(bounds_m[1]))
+        self.nx = max(1, int(math.ceil((bounds_m[2] - bounds_m[0]) / cell_m)))
+        self.ny = max(1, int(math.ceil((bounds_m[3] - bounds_m[1]) / cell_m)))
+        self.table = self._build(np.asarray(segments_m, dtype=np.float64))
+        self._flat = self.table.reshape(-1)
+
+    @property
+    def memory_bytes(self) -> int:
+        return int(self.table.nbytes)
+
+    def _build(self, segments: np.ndarray) -> np.ndarray:
+        xs = self.origin_m[0] + (np.arange(self.nx) + 0.5) * self.cell_m
+        ys = self.origin_m[1] + (np.arange(self.ny) + 0.5) * self.cell_m
+        cap = self.max_m
+        table = np.empty((self.nx, self.ny, self.n_theta), dtype=np.uint16)
+        plane = np.empty((self.nx, self.ny))
+        for k in range(self.n_theta):
+            angle = k * TWO_PI / self.n_theta
+            dx, dy = math.cos(angle), math.sin(angle)
+            plane.fill(cap)
+            for ax, ay, bx, by in segments:
+                ex, ey = bx - ax, by - ay
+                denom = dx * ey - dy * ex
+                if denom == 0.0:
+                    continue
+                # cells whose ray can reach the segment within max range: bbox of segment swept back along -d
+                lo_x = min(ax, bx, ax - cap * dx, bx - cap * dx)
+                hi_x = max(ax, bx, ax - cap * dx, bx - cap * dx)
+                lo_y = min(ay, by, ay - cap * dy, by - cap * dy)
+                hi_y = max(ay, by, ay - cap * dy, by - cap * dy)
+                i0 = max(0, int(math.floor((lo_x - self.origin_m[0]) / self.cell_m)))
+                i1 = min(self.nx, int(math.ceil((hi_x - self.origin_m[0]) / self.cell_m)) + 1)
+                j0 = max(0, int(math.floor((lo_y - self.origin_m[1]) / self.cell_m)))
+                j1 = min(self.ny, int(math.ceil((hi_y - self.origin_m[1]) / self.cell_m)) + 1)
+                if i0 >= i1 or j0 >= j1:
+                    continue
+                px, py = xs[i0:i1, None], ys[None, j0:j1]
+                wx, wy = ax - px, ay - py
+                t = (wx * ey - wy * ex) / denom
+                u = (wx * dy - wy * dx) / denom
+                hit = (t >= 0) & (u >= 0) & (u <= 1)
+                view = plane[i0:i1, j0:j1]
+                np.minimum(view, np.where(hit, t, cap), out=view)
+            table[:, :, k] = np.floor(plane * MM_PER_M + 0.5).astype(np.uint16)
+        return table
+
+    def lookup(self, ox: np.ndarray, oy: np.ndarray, angle_rad: np.ndarray) -> np.ndarray:
+        """Rays from (ox, oy) at angle_rad (same shape) -> distances in metres; 0 for origins off the table."""
+        ix = np.floor((ox - self.origin_m[0]) / self.cell_m).astype(np.int64)
+        iy = np.floor((oy - self.origin_m[1]) / self.cell_m).astype(np.int64)
+        inside = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny)
+        k = np.floor(angle_rad * (self.n_theta / TWO_PI) + 0.5).astype(np.int64) % self.n_theta
+        index = (np.where(inside, ix, 0) * self.ny + np.where(inside, iy, 0)) * self.n_theta + k
+        return np.where(inside, self._flat[index] / MM_PER_M, 0.0)
+
+
+_TABLE_CACHE: dict[tuple, RangeTable] = {}
+
+
+def cached_table(segments_m: np.ndarray, bounds_m: tuple, max_m: float, cell_m: float, n_theta: int) -> RangeTable:
+    """A RangeTable shared by every model on the same geometry and resolution in this process."""
+    import hashlib
+    key = (hashlib.sha256(np.ascontiguousarray(segments_m).tobytes()).hexdigest(), tuple(bounds_m),
+           float(max_m), float(cell_m), int(n_theta))
+    table = _TABLE_CACHE.get(key)
+    if table is None:
+        table = _TABLE_CACHE[key] = RangeTable(segments_m, bounds_m, max_m, cell_m, n_theta)
+    return table
+
+
+class SensorModel:
+    """Simulates the layout's sensors for many poses on a map's segments.
+
+    method "table": a RangeTable of the base segments (plus an exact cast against `extra_segments_m`, the
+    walls added at run time); method "exact": the plain vectorised ray–segment cast.
+    """
+
+    def __init__(self, segments_m: np.ndarray, bounds_m: tuple, layout: SensorLayout, method: str = "table",
+                 cell_m: float = 0.01, n_theta: int = 360, extra_segments_m: np.ndarray | None = None):
+        if method not in ("table", "exact"):
+            raise ValueError(f"sensor model method {method!r}: use 'table' or 'exact'")
+        self.layout, self.method = layout, method
+        self.segments_m = np.ascontiguousarray(segments_m, dtype=np.float64)
+        self.extra_segments_m = np.zeros((0, 4)) if extra_segments_m is None else np.asarray(extra_segments_m)
+        self.max_m = float(layout.max_m.max())
+        self._ray_sensor = layout.ray_sensor
+        self._ray_offset = layout.ray_offset_rad
+        self._starts = layout.ray_starts
+        self._ray_max = layout.max_m[self._ray_sensor]
+        self.table = cached_table(self.segments_m, bounds_m, self.max_m, cell_m, n_theta) if method == "table" else None
+
+    @property
+    def memory_bytes(self) -> int:
+        return 0 if self.table is None else self.table.memory_bytes
+
+    @property
+    def n_rays(self) -> int:
+        return int(self._ray_sensor.shape[0])
+
+    def rays(self, poses: np.ndarray) -> np.ndarray:
+        """(N, 3) poses -> (N, R) ray lengths in metres (capped at each sensor's max range)."""
+        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+        ox, oy = sensor_origins(poses, self.layout)
+        rx, ry = ox[:, self._ray_sensor], oy[:, self._ray_sensor]
+        angle = poses[:, 2:3] + self._ray_offset[None, :]
+        if self.table is not None:
+            out = self.table.lookup(rx, ry, angle)
+        else:
+            out = cast_segments(rx.ravel(), ry.ravel(), angle.ravel(), self.segments_m, self.max_m).reshape(rx.shape)
+        if self.extra_segments_m.shape[0]:
+            extra = cast_segments(rx.ravel(), ry.ravel(), angle.ravel(), self.extra_segments_m, self.max_m)
+            out = np.minimum(out, extra.reshape(rx.shape))
+        return np.minimum(out, self._ray_max[None, :])
+
+    def simulate(self, poses: np.ndarray) -> np.ndarray:
+        """(N, 3) poses -> (N, S) simulated readings in metres: min over each sensor's rays, in [min_m, max_m]."""
+        rays = self.rays(poses)
+        readings = np.minimum.reduceat(rays, self._starts, axis=1)
+        return np.clip(readings, self.layout.min_m[None, :], self.layout.max_m[None, :])

@@ -1,0 +1,64 @@
+"""Functional regions (rooms, doors, furniture) as closed polygons with ids, and point membership."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+from maps.polygon_map import FreeGrid
+
+
+@dataclass(frozen=True)
+class Region:
+    """One region: integer id and its outline (k, 2) in metres (closed ring, first point not repeated)."""
+
+    id: int
+    points_m: np.ndarray
+
+    @property
+    def polygon(self) -> Polygon:
+        return Polygon(self.points_m)
+
+
+class Regions:
+    """The regions of a map, in file order."""
+
+    def __init__(self, regions: tuple[Region, ...]):
+        self.regions = tuple(regions)
+        self.ids = tuple(r.id for r in self.regions)
+        self._polygons = [r.polygon for r in self.regions]
+        for p in self._polygons:
+            shapely.prepare(p)
+
+    def __len__(self) -> int:
+        return len(self.regions)
+
+    def region(self, region_id: int) -> Region:
+        for r in self.regions:
+            if r.id == region_id:
+                return r
+        raise KeyError(region_id)
+
+    def membership(self, xy: np.ndarray) -> np.ndarray:
+        """(n, 2) metres -> (n, len(self)) bool: point inside each region (boundary counts as inside)."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        out = np.zeros((xy.shape[0], len(self.regions)), dtype=bool)
+        for j, poly in enumerate(self._polygons):
+            out[:, j] = shapely.intersects_xy(poly, xy[:, 0], xy[:, 1])
+        return out
+
+    def region_of(self, xy: np.ndarray) -> np.ndarray:
+        """(n, 2) metres -> (n,) int64: id of the first region (file order) holding each point, -1 for none."""
+        member = self.membership(xy)
+        ids = np.asarray(self.ids + (-1,), dtype=np.int64)
+        first = np.where(member.any(axis=1), member.argmax(axis=1), len(self.regions))
+        return ids[first]
+
+    def cells_within(self, region_id: int, grid: FreeGrid) -> np.ndarray:
+        """Flat (nx*ny,) bool mask of the grid cells whose centre lies in the region."""
+        xs, ys = grid.centres()
+        gx, gy = np.meshgrid(xs, ys, indexing="ij")
+        poly = self.region(region_id).polygon
+        return shapely.intersects_xy(poly, gx.ravel(), gy.ravel())
