@@ -1,0 +1,253 @@
+"""Float64 log, exp, atan2 and angle wrapping with the same bits on every CPU, for step code.
+
+numpy picks SIMD kernels for `np.exp`, `np.log` and `np.arctan2` at run time, so their last bits
+depend on the CPU (DESIGN §6). These functions use only operations whose results IEEE 754 fixes
+exactly: `+ - * /`, `sqrt`, `floor`, `fmod`, comparisons, selection and integer bit manipulation of
+the float64 representation. The algorithms are those of fdlibm (Sun Microsystems, 1993:
+`e_exp.c`, `e_log.c`, `e_atan2.c`, `s_atan.c`), all below 1 ulp of the exact result, vectorised
+with both sides of every branch computed and selected by `np.where`.
+
+Every function accepts numpy arrays (any shape, returned as float64 arrays of the broadcast shape)
+or scalars (returned as Python floats).
+"""
+from __future__ import annotations
+
+import struct
+from typing import Any
+
+import numpy as np
+
+_INF = float("inf")
+_NAN = float("nan")
+
+# exp (fdlibm e_exp.c)
+_EXP_OVERFLOW = 7.09782712893383973096e02  # above: exp overflows to inf
+_EXP_UNDERFLOW = -7.45133219101941108420e02  # below: exp underflows to 0
+_LN2_HI = 6.93147180369123816490e-01  # 0x3fe62e42fee00000: k * _LN2_HI is exact for |k| < 2**20
+_LN2_LO = 1.90821492927058770002e-10
+_INV_LN2 = 1.44269504088896338700e00
+_P1 = 1.66666666666666019037e-01
+_P2 = -2.77777777770155933842e-03
+_P3 = 6.61375632143793436117e-05
+_P4 = -1.65339022054652515390e-06
+_P5 = 4.13813679705723846039e-08
+
+# log (fdlibm e_log.c)
+_TWO54 = 1.80143985094819840000e16
+_MIN_NORMAL = 2.2250738585072014e-308
+_LG1 = 6.666666666666735130e-01
+_LG2 = 3.999999999940941908e-01
+_LG3 = 2.857142874366239149e-01
+_LG4 = 2.222219843214978396e-01
+_LG5 = 1.818357216161805012e-01
+_LG6 = 1.531383769920937332e-01
+_LG7 = 1.479819860511658591e-01
+
+# atan (fdlibm s_atan.c): atan(0.5), atan(1), atan(1.5), atan(inf) as hi + lo
+_ATAN_HI = (4.63647609000806093515e-01, 7.85398163397448278999e-01,
+            9.82793723247329054082e-01, 1.57079632679489655800e00)
+_ATAN_LO = (2.26987774529616870924e-17, 3.06161699786838301793e-17,
+            1.39033110312309984516e-17, 6.12323399573676603587e-17)
+_AT = (3.33333333333329318027e-01, -1.99999999998764832476e-01, 1.42857142725034663711e-01,
+       -1.11111104054623557880e-01, 9.09088713343650656196e-02, -7.69187620504482999495e-02,
+       6.66107313738753120669e-02, -5.83357013379057348645e-02, 4.97687799461593236017e-02,
+       -3.65315727442169155270e-02, 1.62858201153657823623e-02)
+
+# atan2 (fdlibm e_atan2.c)
+_PI = 3.1415926535897931160e00
+_PI_LO = 1.2246467991473531772e-16
+_PI_O_2 = 1.5707963267948965580e00
+_PI_O_4 = 7.8539816339744827900e-01
+
+# wrap_angle: 2*pi as a 30-bit head (k * head exact for |k| < 2**23) plus a tail
+_TWO_PI = 2.0 * _PI  # the float64 2*pi, the period of the fmod pre-reduction
+_TWO_PI_HI = float.fromhex("0x1.921fb548p+2")
+_TWO_PI_LO = -3.4822062782016664e-09
+_WRAP_EXACT_LIMIT = 2.0**40  # |a| below: Cody-Waite reduction; above: fmod by the float 2*pi
+
+
+def _as_float64(value: Any) -> tuple[np.ndarray, bool]:
+    """Any number or array -> (a fresh contiguous float64 array, whether the input was a scalar)."""
+    array = np.array(value, dtype=np.float64, copy=True, order="C")
+    return array, array.ndim == 0
+
+
+def _result(array: np.ndarray, scalar: bool) -> np.ndarray | float:
+    return float(array) if scalar else array
+
+
+def _pow2(k: np.ndarray) -> np.ndarray:
+    """2.0**k as float64 for integer k in [-1022, 1023], built from the exponent bits (exact)."""
+    return ((k + 1023) << 52).view(np.float64)
+
+
+def exp(x: Any) -> np.ndarray | float:
+    """e**x, elementwise, below 1 ulp; exp(-inf) = 0, exp(inf) = inf, exp(nan) = nan."""
+    a, scalar = _as_float64(x)
+    with np.errstate(all="ignore"):
+        inside = (a >= _EXP_UNDERFLOW) & (a <= _EXP_OVERFLOW)
+        xs = np.where(inside, a, 0.0)
+        k = np.floor(xs * _INV_LN2 + 0.5)
+        hi = xs - k * _LN2_HI
+        lo = k * _LN2_LO
+        r = hi - lo
+        t = r * r
+        c = r - t * (_P1 + t * (_P2 + t * (_P3 + t * (_P4 + t * _P5))))
+        y = 1.0 - ((lo - (r * c) / (2.0 - c)) - hi)
+        ki = k.astype(np.int64)
+        k1 = ki >> 1
+        out = (y * _pow2(k1)) * _pow2(ki - k1)
+        out = np.where(inside, out, np.where(a > _EXP_OVERFLOW, _INF, np.where(a < _EXP_UNDERFLOW, 0.0, _NAN)))
+    return _result(out, scalar)
+
+
+def _log_float(x: float) -> float:
+    """`log` of one float in plain Python floats: the same operations in the same order, so the
+    same bits, without numpy's per-call overhead (R250's scalar normals use it)."""
+    if not 0.0 < x < _INF:
+        return -_INF if x == 0.0 else (_INF if x == _INF else _NAN)
+    k = 0
+    if x < _MIN_NORMAL:
+        x *= _TWO54
+        k = -54
+    bits = struct.unpack("<q", struct.pack("<d", x))[0]
+    hx = bits >> 32
+    lx = bits & 0xFFFFFFFF
+    k += (hx >> 20) - 1023
+    hx &= 0x000FFFFF
+    i = (hx + 0x95F64) & 0x100000
+    k += i >> 20
+    f = struct.unpack("<d", struct.pack("<q", ((hx | (i ^ 0x3FF00000)) << 32) | lx))[0] - 1.0
+    dk = float(k)
+    s = f / (2.0 + f)
+    z = s * s
+    w = z * z
+    t1 = w * (_LG2 + w * (_LG4 + w * _LG6))
+    t2 = z * (_LG1 + w * (_LG3 + w * (_LG5 + w * _LG7)))
+    big_r = t2 + t1
+    if ((hx - 0x6147A) | (0x6B851 - hx)) > 0:
+        hfsq = 0.5 * f * f
+        return dk * _LN2_HI - ((hfsq - (s * (hfsq + big_r) + dk * _LN2_LO)) - f)
+    return dk * _LN2_HI - ((s * (f - big_r) - dk * _LN2_LO) - f)
+
+
+def log(x: Any) -> np.ndarray | float:
+    """Natural logarithm, elementwise, below 1 ulp; log(0) = -inf, log(x < 0) = nan, log(inf) = inf."""
+    if isinstance(x, (float, int)) and not isinstance(x, bool):
+        return _log_float(float(x))
+    a, scalar = _as_float64(x)
+    with np.errstate(all="ignore"):
+        ok = (a > 0.0) & (a < _INF)
+        xs = np.where(ok, a, 1.0)
+        subnormal = xs < _MIN_NORMAL
+        xs = np.where(subnormal, xs * _TWO54, xs)
+        bits = xs.view(np.int64)
+        hx = bits >> 32
+        lx = bits & 0xFFFFFFFF
+        k = (hx >> 20) - 1023 - np.where(subnormal, 54, 0)
+        hx = hx & 0x000FFFFF
+        i = (hx + 0x95F64) & 0x100000
+        k = k + (i >> 20)
+        f = (((hx | (i ^ 0x3FF00000)) << 32) | lx).view(np.float64) - 1.0  # x / 2**k - 1, in [-0.29, 0.42)
+        dk = k.astype(np.float64)
+        s = f / (2.0 + f)
+        z = s * s
+        w = z * z
+        t1 = w * (_LG2 + w * (_LG4 + w * _LG6))
+        t2 = z * (_LG1 + w * (_LG3 + w * (_LG5 + w * _LG7)))
+        big_r = t2 + t1
+        hfsq = 0.5 * f * f
+        use_hfsq = ((hx - 0x6147A) | (0x6B851 - hx)) > 0
+        with_hfsq = dk * _LN2_HI - ((hfsq - (s * (hfsq + big_r) + dk * _LN2_LO)) - f)
+        without = dk * _LN2_HI - ((s * (f - big_r) - dk * _LN2_LO) - f)
+        out = np.where(use_hfsq, with_hfsq, without)
+        out = np.where(ok, out, np.where(a == 0.0, -_INF, np.where(a == _INF, _INF, _NAN)))
+    return _result(out, scalar)
+
+
+def _atan_nonneg(t: np.ndarray) -> np.ndarray:
+    """atan(t) for t >= 0 (inf allowed), fdlibm's reduction to five intervals."""
+    reduced = [
+        t,                              # t < 7/16
+        (2.0 * t - 1.0) / (2.0 + t),    # 7/16 <= t < 11/16
+        (t - 1.0) / (t + 1.0),          # 11/16 <= t < 19/16
+        (t - 1.5) / (1.0 + 1.5 * t),    # 19/16 <= t < 39/16
+        -1.0 / t,                       # 39/16 <= t
+    ]
+    interval = ((t >= 0.4375).astype(np.int64) + (t >= 0.6875) + (t >= 1.1875) + (t >= 2.4375))
+    xr = np.choose(interval, reduced)
+    z = xr * xr
+    w = z * z
+    s1 = z * (_AT[0] + w * (_AT[2] + w * (_AT[4] + w * (_AT[6] + w * (_AT[8] + w * _AT[10])))))
+    s2 = w * (_AT[1] + w * (_AT[3] + w * (_AT[5] + w * (_AT[7] + w * _AT[9]))))
+    small = xr - xr * (s1 + s2)
+    ids = np.maximum(interval - 1, 0)
+    atan_hi = np.asarray(_ATAN_HI)[ids]
+    atan_lo = np.asarray(_ATAN_LO)[ids]
+    other = atan_hi - ((xr * (s1 + s2) - atan_lo) - xr)
+    out = np.where(interval == 0, small, other)
+    out = np.where(t < 2.0**-29, t, out)
+    return np.where(t >= 2.0**66, _ATAN_HI[3] + _ATAN_LO[3], out)
+
+
+def atan2(y: Any, x: Any) -> np.ndarray | float:
+    """The angle of the point (x, y) in [-pi, pi], elementwise, as C99 atan2 (signed zeros, infinities)."""
+    ya, y_scalar = _as_float64(y)
+    xa, x_scalar = _as_float64(x)
+    ya, xa = (np.array(v, order="C") for v in np.broadcast_arrays(ya, xa))
+    with np.errstate(all="ignore"):
+        y_neg = np.signbit(ya)
+        x_neg = np.signbit(xa)
+        y_zero = ya == 0.0
+        x_zero = xa == 0.0
+        y_inf = np.isinf(ya)
+        x_inf = np.isinf(xa)
+        nan = np.isnan(ya) | np.isnan(xa)
+
+        regular = ~(y_zero | x_zero | y_inf | x_inf | nan)
+        yr = np.where(regular, ya, 1.0)
+        xr = np.where(regular, xa, 1.0)
+        iy = (yr.view(np.int64) >> 32) & 0x7FFFFFFF
+        ix = (xr.view(np.int64) >> 32) & 0x7FFFFFFF
+        k = (iy - ix) >> 20
+        z = _atan_nonneg(np.abs(yr / xr))
+        z = np.where(x_neg & (k < -60), 0.0, z)
+        general = np.where(
+            x_neg,
+            np.where(y_neg, (z - _PI_LO) - _PI, _PI - (z - _PI_LO)),
+            np.where(y_neg, -z, z),
+        )
+        half_pi = np.where(y_neg, -_PI_O_2, _PI_O_2)
+        general = np.where(k > 60, half_pi, general)  # |y/x| > 2**60: pi/2 rounded, on either side of x
+
+        out = np.where(y_inf, half_pi, general)
+        both_inf = np.where(x_neg, 3.0 * _PI_O_4, _PI_O_4)
+        x_inf_finite_y = np.where(x_neg, _PI, 0.0)
+        out = np.where(x_inf, np.where(y_neg, -1.0, 1.0) * np.where(y_inf, both_inf, x_inf_finite_y), out)
+        out = np.where(x_zero, half_pi, out)
+        out = np.where(y_zero, np.where(x_neg, np.where(y_neg, -_PI, _PI), ya), out)
+        out = np.where(nan, _NAN, out)
+    return _result(out, y_scalar and x_scalar)
+
+
+def wrap_angle(angle_rad: Any) -> np.ndarray | float:
+    """An angle in rad -> the same direction in [-pi, pi) (pi = the float64 math.pi); inf, nan -> nan.
+
+    The reduction subtracts a multiple of the exact 2*pi (a two-part constant), so the result is
+    within 1 ulp of the exact reduced angle for |angle| < 2**40 rad; a direction within rounding of
+    the +-pi boundary gives -pi (so wrap_angle(math.pi) == -math.pi). Larger angles are first
+    reduced exactly by the float64 2*pi with `fmod`, which keeps the range but not the far digits.
+    """
+    a, scalar = _as_float64(angle_rad)
+    with np.errstate(all="ignore"):
+        finite = np.isfinite(a)
+        near = np.abs(a) < _WRAP_EXACT_LIMIT
+        xs = np.where(finite & near, a, 0.0)
+        k = np.floor((xs + _PI) / _TWO_PI)
+        r = (xs - k * _TWO_PI_HI) - k * _TWO_PI_LO
+        r = np.where(near, r, np.fmod(np.where(finite, a, 0.0), _TWO_PI))
+        r = np.where(r >= _PI, (r - _TWO_PI_HI) - _TWO_PI_LO, r)
+        r = np.where(r < -_PI, (r + _TWO_PI_HI) + _TWO_PI_LO, r)
+        r = np.where((r >= _PI) | (r < -_PI), -_PI, r)
+        out = np.where(finite, r, _NAN)
+    return _result(out, scalar)
