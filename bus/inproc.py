@@ -1,0 +1,91 @@
+"""Runs every role of a scenario in this process over the in-memory hub: fast, no sockets, same fingerprint."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from bus.codec import Envelope
+from bus.conductor import RECORDER, Conductor, RunSummary
+from bus.errors import SimulationError
+from bus.assembly import make_node
+from bus.keys import RunKeys
+from bus.record_node import RecordNode, TickSink
+from bus.transport import InprocHub
+from scenarios.model import Scenario
+
+Observer = Callable[[int, dict[str, Any]], None]
+
+
+@dataclass
+class RunResult:
+    """A finished run: fingerprint (hex), ticks granted, sim and wall seconds, dropped/forged counts."""
+
+    fingerprint: str
+    ticks: int
+    sim_s: float
+    wall_s: float
+    dropped: int
+    forged: int
+    transport: str
+    run_id: str
+    summary: RunSummary
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"fingerprint": self.fingerprint, "ticks": self.ticks, "sim_s": self.sim_s, "wall_s": self.wall_s,
+                "real_time_factor": self.sim_s / self.wall_s if self.wall_s > 0 else None,
+                "transport": self.transport, "dropped": self.dropped, "forged": self.forged, "run_id": self.run_id,
+                "pauses": self.summary.pauses, "steps": self.summary.steps}
+
+
+class ObserverSink:
+    """A TickSink that hands each closed tick's decoded writes to a callback `observer(tick, writes)`."""
+
+    def __init__(self, observer: Observer):
+        self.observer = observer
+
+    def write_tick(self, tick: int, sim_ns: int, grant: bytes, writes: list[tuple[str, bytes]],
+                   fingerprint: bytes) -> None:
+        self.observer(tick, {key: Envelope.decode(payload).v for key, payload in writes})
+
+    def flush(self) -> None:
+        pass
+
+    def close(self, summary: dict) -> None:
+        pass
+
+
+def run_scenario(scenario: Scenario, observer: Observer | None = None, sinks: list[TickSink] | None = None,
+                 run_id: str = "inproc", impl_overrides: dict[str, str] | None = None) -> RunResult:
+    """Run `scenario` to its end in this process. `observer(tick, writes)` sees every tick's decoded writes;
+    `sinks` (e.g. an MCAP writer) get every tick as it closes. Raises SimulationError when the run fails."""
+    hub = InprocHub()
+    keys = RunKeys(run_id)
+    all_sinks = list(sinks or []) + ([ObserverSink(observer)] if observer else [])
+    required = list(scenario.role_names) + ([RECORDER] if all_sinks else [])
+    summaries: list[RunSummary] = []
+    conductor = Conductor(keys, hub.transport(), required, scenario.ticks, scenario.dt_s, missing_timeout_s=0.0,
+                          on_finish=summaries.append)
+    overrides = impl_overrides or {}
+    nodes = [make_node(scenario, role, keys, hub.transport(), impl=overrides.get(role), checkpoints=False)
+             for role in scenario.role_names]
+    recorder = RecordNode(keys, hub.transport(), all_sinks, checkpoints=False) if all_sinks else None
+    started = time.perf_counter()
+    conductor.start()
+    for node in nodes:
+        node.start()
+    if recorder:
+        recorder.start()
+    while not summaries:
+        if hub.loop.drain() == 0 and not summaries:
+            missing = conductor.missing()
+            raise SimulationError(missing[0] if missing else "conductor", conductor.grant.tick if conductor.grant
+                                  else None, None, "the in-process run stalled: nothing left to do")
+    wall_s = time.perf_counter() - started
+    summary = summaries[0]
+    if recorder:
+        recorder.close({"fingerprint": summary.fingerprint, "ticks": summary.ticks})
+    if summary.error:
+        raise SimulationError("conductor", summary.last_tick, None, summary.error)
+    return RunResult(summary.fingerprint, summary.ticks, summary.sim_s, wall_s, summary.dropped, summary.forged,
+                     "inproc", run_id, summary)

@@ -1,0 +1,112 @@
+"""The clock protocol's messages (grant, hello, done) as canonical dicts, with strict decoding."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from bus.codec import CodecError, decode_value, encode_value
+
+
+def _int(obj: dict, name: str, minimum: int | None = None, optional: bool = False) -> int | None:
+    value = obj.get(name)
+    if value is None and optional:
+        return None
+    if not isinstance(value, int) or isinstance(value, bool) or (minimum is not None and value < minimum):
+        raise CodecError(f"field {name!r} must be an integer" + (f" >= {minimum}" if minimum is not None else ""))
+    return value
+
+
+def _str_list(obj: dict, name: str) -> list[str]:
+    value = obj.get(name)
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise CodecError(f"field {name!r} must be a list of strings")
+    return value
+
+
+def _seq_map(obj: dict, name: str) -> dict[str, int]:
+    value = obj.get(name)
+    if not isinstance(value, dict) or not all(isinstance(v, int) and not isinstance(v, bool) for v in value.values()):
+        raise CodecError(f"field {name!r} must map keys to sequence numbers")
+    return value
+
+
+@dataclass(frozen=True)
+class Grant:
+    """Tick `tick` is granted to `due`; `manifest` = writes of tick `prev`; `latest` = newest seq of every key.
+
+    `fingerprint` is the chain value after tick `prev`; `final` marks the closing grant after the last tick.
+    """
+
+    tick: int
+    sim_ns: int
+    due: tuple[str, ...]
+    prev: int
+    manifest: dict[str, int]
+    latest: dict[str, int]
+    fingerprint: bytes
+    final: bool = False
+
+    def encode(self) -> bytes:
+        return encode_value({"tick": self.tick, "sim_ns": self.sim_ns, "due": list(self.due), "prev": self.prev,
+                             "manifest": self.manifest, "latest": self.latest, "fingerprint": self.fingerprint,
+                             "final": self.final})
+
+    @staticmethod
+    def decode(data: bytes) -> "Grant":
+        obj = decode_value(data)
+        if not isinstance(obj, dict):
+            raise CodecError("a grant is a map")
+        fp = obj.get("fingerprint")
+        if not isinstance(fp, bytes) or not isinstance(obj.get("final"), bool):
+            raise CodecError("grant fields fingerprint (bytes) and final (bool) are required")
+        return Grant(_int(obj, "tick", 0), _int(obj, "sim_ns", 0), tuple(_str_list(obj, "due")),
+                     _int(obj, "prev", -1), _seq_map(obj, "manifest"), _seq_map(obj, "latest"), fp, obj["final"])
+
+
+@dataclass(frozen=True)
+class Done:
+    """A role finished `tick`: what it wrote `{key: (seq, digest)}`, the tick it wants next, its drop counters.
+
+    A hello (tick = -1) announces a role: `next` is its first wanted tick.
+    """
+
+    role: str
+    tick: int
+    writes: dict[str, tuple[int, bytes]]
+    next: int | None
+    wakes_on: tuple[str, ...] = ()
+    dropped: int = 0
+    forged: int = 0
+    impl: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def is_hello(self) -> bool:
+        return self.tick == -1
+
+    def encode(self) -> bytes:
+        return encode_value({"role": self.role, "tick": self.tick,
+                             "writes": {k: [s, d] for k, (s, d) in self.writes.items()},
+                             "next": self.next, "wakes_on": list(self.wakes_on), "dropped": self.dropped,
+                             "forged": self.forged, "impl": self.impl, "extra": self.extra})
+
+    @staticmethod
+    def decode(data: bytes) -> "Done":
+        obj = decode_value(data)
+        if not isinstance(obj, dict) or not isinstance(obj.get("role"), str) or not isinstance(obj.get("impl"), str):
+            raise CodecError("a done message is a map with role and impl strings")
+        writes_raw = obj.get("writes")
+        if not isinstance(writes_raw, dict):
+            raise CodecError("field 'writes' must be a map")
+        writes = {}
+        for key, pair in writes_raw.items():
+            if (not isinstance(pair, list) or len(pair) != 2 or not isinstance(pair[0], int)
+                    or not isinstance(pair[1], bytes)):
+                raise CodecError(f"write {key!r} must be [seq, digest]")
+            writes[key] = (pair[0], pair[1])
+        extra = obj.get("extra")
+        if not isinstance(extra, dict):
+            raise CodecError("field 'extra' must be a map")
+        return Done(obj["role"], _int(obj, "tick", -1), writes, _int(obj, "next", 0, optional=True),
+                    tuple(_str_list(obj, "wakes_on")), _int(obj, "dropped", 0), _int(obj, "forged", 0),
+                    obj["impl"], extra)

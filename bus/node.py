@@ -1,0 +1,234 @@
+"""One role's runtime: keeps a replica of what the role reads, steps on grants, writes under its own prefix."""
+from __future__ import annotations
+
+from typing import Any
+
+from bus.codec import CodecError, Envelope, digest
+from bus.errors import SimulationError
+from bus.keys import CONTROL_ROLES, GROUND_TRUTH_KEYS, RunKeys, split_key, valid_name
+from bus.messages import Done, Grant
+from bus.participant import Context, Entry, Participant, Snapshot
+from bus.transport import Transport
+
+HISTORY = 2          # versions kept per key: the one a step may read and the one written in this tick
+FETCH_AFTER_S = 0.05  # wait this long for a missing version before asking its owner for it
+
+
+def check_reads(role: str, reads: tuple[str, ...]) -> None:
+    """Refuse malformed read keys and ground truth for the control roles."""
+    for key in reads:
+        try:
+            split_key(key)
+        except ValueError as exc:
+            raise SimulationError(role, None, key, f"{exc}; declare reads as 'role/entry'") from exc
+        if role in CONTROL_ROLES and key in GROUND_TRUTH_KEYS:
+            raise SimulationError(role, None, key, "a control role may not read the world's ground truth; "
+                                                   "use the sensor entries the world publishes")
+
+
+class Replica:
+    """The last HISTORY envelopes of each key, accepted only from the key's owner; counts what it drops."""
+
+    def __init__(self, keys: RunKeys):
+        self.keys = keys
+        self.versions: dict[str, dict[int, Entry]] = {}
+        self.raw: dict[str, dict[int, bytes]] = {}
+        self.dropped = 0
+        self.forged = 0
+
+    def accept(self, keyexpr: str, payload: bytes) -> str | None:
+        """Store a sample; returns its 'role/entry' key when it is new and valid, else None (counted)."""
+        key = self.keys.bb_key_of(keyexpr)
+        if key is None:
+            self.dropped += 1
+            return None
+        try:
+            envelope = Envelope.decode(bytes(payload))
+        except CodecError:
+            self.dropped += 1
+            return None
+        if envelope.owner != split_key(key)[0]:
+            self.forged += 1
+            return None
+        versions = self.versions.setdefault(key, {})
+        if envelope.seq in versions:
+            return None
+        versions[envelope.seq] = Entry(envelope.v, envelope.tick, envelope.seq)
+        self.raw.setdefault(key, {})[envelope.seq] = bytes(payload)
+        for old in sorted(versions)[:-HISTORY]:
+            del versions[old]
+            del self.raw[key][old]
+        return key
+
+    def has(self, key: str, seq: int) -> bool:
+        return seq in self.versions.get(key, {})
+
+    def entry(self, key: str, seq: int) -> Entry:
+        return self.versions[key][seq]
+
+    def payload(self, key: str, seq: int) -> bytes:
+        return self.raw[key][seq]
+
+
+class Node:
+    """Runs one Participant for one role over any Transport (DESIGN §4 step 2, §5, §8 crash recovery)."""
+
+    def __init__(self, participant: Participant, role: str, ctx: Context, keys: RunKeys, transport: Transport,
+                 impl: str = "", checkpoints: bool = True):
+        self.participant, self.role, self.ctx, self.keys, self.transport = participant, role, ctx, keys, transport
+        self.impl, self.checkpoints = impl, checkpoints
+        self.reads: tuple[str, ...] = ()
+        self.replica = Replica(keys)
+        self.seqs: dict[str, int] = {}
+        self.own: dict[str, dict[int, bytes]] = {}
+        self.pending: Grant | None = None
+        self.last_done: Done | None = None
+        self.fetching = False
+        self.finished = False
+        self.steps = 0
+
+    # -- start-up -------------------------------------------------------------------------------------------
+    def start(self) -> None:
+        """Set up, subscribe, then look for a checkpoint of this role (a restart resumes from it), then say hello."""
+        self.participant.setup(self.ctx)
+        self.reads = tuple(self.participant.reads)
+        check_reads(self.role, self.reads)
+        t = self.transport
+        t.subscribe(self.keys.grant, lambda _k, p: self._on_grant(p))
+        for key in self.reads:
+            t.subscribe(self.keys.bb(key), self._on_sample)
+        t.serve(self.keys.bb_of_role(self.role), self._serve_own)
+        if self.checkpoints:
+            t.query(self.keys.state(self.role), self._on_checkpoint)
+        else:
+            self._hello()
+
+    def _on_checkpoint(self, replies: list[tuple[str, bytes]]) -> None:
+        for _key, payload in replies:
+            try:
+                envelope = Envelope.decode(bytes(payload))
+            except CodecError:
+                continue
+            if envelope.owner == self.role:
+                self._restore(envelope.v)
+                break
+        self._hello()
+
+    def _restore(self, checkpoint: dict[str, Any]) -> None:
+        self.participant.restore(checkpoint["state"])
+        self.ctx.rng.restore(checkpoint["rng"])
+        self.seqs = dict(checkpoint["seqs"])
+        self.own = {entry: {int(s): bytes(b) for s, b in hist} for entry, hist in checkpoint["own"].items()}
+        self.last_done = Done.decode(checkpoint["done"])
+
+    def _hello(self) -> None:
+        self.transport.declare_alive(self.keys.alive(self.role))
+        first = self.participant.first_tick() if self.last_done is None else self.last_done.next
+        hello = Done(self.role, -1, {}, first, tuple(self.participant.wakes_on), impl=self.impl,
+                     extra={"resumed_at": -1 if self.last_done is None else self.last_done.tick})
+        self.transport.put(self.keys.done(self.role), hello.encode())
+
+    # -- serving the owner's history (for restarted readers) --------------------------------------------------
+    def _serve_own(self, _selector: str) -> list[tuple[str, bytes]]:
+        return [(self.keys.bb(f"{self.role}/{entry}"), payload)
+                for entry in sorted(self.own) for _seq, payload in sorted(self.own[entry].items())]
+
+    # -- the clock ------------------------------------------------------------------------------------------------
+    def _on_grant(self, payload: bytes) -> None:
+        try:
+            grant = Grant.decode(bytes(payload))
+        except CodecError:
+            self.replica.dropped += 1
+            return
+        if grant.final:
+            self.finished = True
+            return
+        if self.role not in grant.due:
+            return
+        if self.last_done is not None and grant.tick <= self.last_done.tick:
+            if grant.tick == self.last_done.tick:  # our done may have been lost: say it again
+                self.transport.put(self.keys.done(self.role), self.last_done.encode())
+            return
+        self.pending = grant
+        self._try_step()
+
+    def _on_sample(self, keyexpr: str, payload: bytes) -> None:
+        if self.replica.accept(keyexpr, payload) is not None and self.pending is not None:
+            self._try_step()
+
+    def _missing(self, grant: Grant) -> list[str]:
+        return [k for k in self.reads if k in grant.latest and not self.replica.has(k, grant.latest[k])]
+
+    def _try_step(self) -> None:
+        grant = self.pending
+        if grant is None:
+            return
+        missing = self._missing(grant)
+        if missing:
+            if not self.fetching:
+                self.fetching = True
+                self.transport.loop.call_later(FETCH_AFTER_S, lambda: self._fetch(grant))
+            return
+        self.pending = None
+        self._step(grant)
+
+    def _fetch(self, grant: Grant) -> None:
+        """Versions still missing after a while (e.g. after a restart): ask their owners."""
+        self.fetching = False
+        if self.pending is not grant:
+            return
+        for key in self._missing(grant):
+            self.transport.query(self.keys.bb(key), self._on_fetched)
+        self.fetching = True
+        self.transport.loop.call_later(FETCH_AFTER_S * 4, lambda: self._fetch(grant))
+
+    def _on_fetched(self, replies: list[tuple[str, bytes]]) -> None:
+        for keyexpr, payload in replies:
+            self.replica.accept(keyexpr, payload)
+        if self.pending is not None:
+            self._try_step()
+
+    def _snapshot(self, grant: Grant) -> Snapshot:
+        entries = {k: self.replica.entry(k, grant.latest[k]) for k in self.reads if k in grant.latest}
+        return Snapshot(self.role, grant.tick, frozenset(self.reads), entries)
+
+    def _step(self, grant: Grant) -> None:
+        tick = grant.tick
+        outputs = self.participant.step(tick, self._snapshot(grant))
+        if not isinstance(outputs, dict):
+            raise SimulationError(self.role, tick, None, f"step returned {type(outputs).__name__}, not a dict")
+        writes: dict[str, tuple[int, bytes]] = {}
+        for entry in sorted(outputs):
+            if not isinstance(entry, str) or not valid_name(entry):
+                raise SimulationError(self.role, tick, str(entry),
+                                      "entry names are lower case letters, digits and '_' (no '/')")
+            key = f"{self.role}/{entry}"
+            seq = self.seqs.get(entry, 0) + 1
+            self.seqs[entry] = seq
+            payload = Envelope(tick, self.role, seq, outputs[entry]).encode()
+            history = self.own.setdefault(entry, {})
+            history[seq] = payload
+            for old in sorted(history)[:-HISTORY]:
+                del history[old]
+            self.transport.put(self.keys.bb(key), payload)
+            writes[key] = (seq, digest(payload))
+        wanted = self.participant.next_tick(tick)
+        if wanted is not None and wanted <= tick:
+            raise SimulationError(self.role, tick, None, f"next_tick returned {wanted}, which is not after {tick}")
+        done = Done(self.role, tick, writes, wanted, tuple(self.participant.wakes_on),
+                    self.replica.dropped, self.replica.forged, self.impl)
+        self.last_done = done
+        self.steps += 1
+        if self.checkpoints:
+            self._checkpoint(done)
+        self.transport.put(self.keys.done(self.role), done.encode())
+
+    def _checkpoint(self, done: Done) -> None:
+        checkpoint = {"tick": done.tick, "state": self.participant.state(), "rng": self.ctx.rng.state(),
+                      "seqs": self.seqs, "done": done.encode(),
+                      "own": {e: [[s, b] for s, b in sorted(h.items())] for e, h in sorted(self.own.items())}}
+        seq = done.tick + 1
+        self.transport.put(self.keys.state(self.role), Envelope(done.tick, self.role, seq, checkpoint).encode())
+
+    def close(self) -> None:
+        self.transport.close()

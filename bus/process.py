@@ -1,0 +1,102 @@
+"""Entry points that run one component of a Zenoh run as a process: a role, the recorder, the conductor."""
+from __future__ import annotations
+
+import socket
+import time
+from pathlib import Path
+
+from bus.acl import CONDUCTOR, Credentials, client_config
+from bus.assembly import make_node
+from bus.conductor import RECORDER, Conductor, RunSummary
+from bus.errors import ScenarioError
+from bus.keys import RunKeys
+from bus.loop import EventLoop
+from bus.record_node import RecordNode, TickSink
+from bus.zenoh_transport import ZenohTransport
+from scenarios.model import Scenario
+
+
+def own_password(credentials: Path | None, user: str) -> str | None:
+    """The password of `user` from a credentials file (a `user:password` dictionary or a bare password)."""
+    if credentials is None:
+        return None
+    try:
+        text = credentials.read_text().strip()
+    except OSError as exc:
+        raise ScenarioError(str(credentials), "credentials", f"cannot be read ({exc})",
+                            "pass the run's credentials file with --credentials") from exc
+    if ":" not in text:
+        return text
+    passwords = Credentials.read(credentials).passwords
+    if user not in passwords:
+        raise ScenarioError(str(credentials), user, "no password for this user", "regenerate the run's credentials")
+    return passwords[user]
+
+
+def connect(endpoint: str, user: str | None, credentials: Path | None, loop: EventLoop | None = None,
+            timeout_s: float = 10.0) -> ZenohTransport:
+    """Open a client session to the router at `endpoint`, retrying until `timeout_s`; a clear error after."""
+    password = own_password(credentials, user) if user else None
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return ZenohTransport(client_config([endpoint], user if password else None, password), loop)
+        except Exception as exc:  # noqa: BLE001 - zenoh raises ZError for every connect failure
+            if time.monotonic() > deadline:
+                raise ConnectionError(f"{user or 'client'}: cannot connect to the router at {endpoint} "
+                                      f"({exc}); check the endpoint, that the router runs, and the "
+                                      f"credentials") from exc
+            time.sleep(0.2)
+
+
+def run_role(scenario: Scenario, role: str, endpoint: str, run_id: str, credentials: Path | None,
+             impl: str | None = None) -> int:
+    """Run one role until the run's final grant; returns how many steps it made."""
+    transport = connect(endpoint, role, credentials)
+    node = make_node(scenario, role, RunKeys(run_id), transport, impl=impl)
+    node.start()
+    transport.loop.run(until=lambda: node.finished)
+    node.close()
+    return node.steps
+
+
+def run_recorder(endpoint: str, run_id: str, credentials: Path | None, sinks: list[TickSink]) -> int:
+    """Run the recorder role until the final grant; returns the last tick persisted."""
+    transport = connect(endpoint, RECORDER, credentials)
+    node = RecordNode(RunKeys(run_id), transport, sinks)
+    node.start()
+    transport.loop.run(until=lambda: node.finished)
+    return node.persisted
+
+
+def run_conductor(scenario: Scenario, endpoint: str, run_id: str, credentials: Path | None, record: bool,
+                  missing_timeout_s: float, on_tick=None) -> RunSummary:
+    """Conduct the run over Zenoh until it ends (or aborts); returns its summary."""
+    transport = connect(endpoint, CONDUCTOR, credentials)
+    summaries: list[RunSummary] = []
+    required = list(scenario.role_names) + ([RECORDER] if record else [])
+    conductor = Conductor(RunKeys(run_id), transport, required, scenario.ticks, scenario.dt_s,
+                          missing_timeout_s=missing_timeout_s, on_finish=summaries.append, on_tick=on_tick)
+    conductor.start()
+    transport.loop.run(until=lambda: bool(summaries))
+    time.sleep(0.05)  # let the final grant leave before the session closes
+    transport.close()
+    return summaries[0]
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port nobody listens on right now."""
+    with socket.socket() as sock:
+        sock.bind((host, 0))
+        return sock.getsockname()[1]
+
+
+def wait_for_port(host: str, port: int, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        with socket.socket() as sock:
+            sock.settimeout(0.2)
+            if sock.connect_ex((host, port)) == 0:
+                return True
+        time.sleep(0.05)
+    return False

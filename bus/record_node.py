@@ -1,0 +1,135 @@
+"""The recorder's place in the lockstep: persists each closed tick to its sinks before the run moves on."""
+from __future__ import annotations
+
+from typing import Protocol
+
+from bus.codec import CodecError, Envelope
+from bus.conductor import RECORDER
+from bus.keys import RunKeys
+from bus.messages import Done, Grant
+from bus.node import FETCH_AFTER_S, Replica
+from bus.transport import Transport
+
+
+class TickSink(Protocol):
+    """Where closed ticks go (an MCAP writer, an observer): called in tick order, once per tick."""
+
+    def write_tick(self, tick: int, sim_ns: int, grant: bytes, writes: list[tuple[str, bytes]],
+                   fingerprint: bytes) -> None: ...
+    def flush(self) -> None: ...
+    def close(self, summary: dict) -> None: ...
+
+
+class RecordNode:
+    """The `recorder` role: due at every grant, it persists the previous tick (named by the grant's
+    manifest, with the grant's fingerprint) and only then answers done, so no tick is ever missed."""
+
+    def __init__(self, keys: RunKeys, transport: Transport, sinks: list[TickSink], checkpoints: bool = True):
+        self.keys, self.transport, self.sinks, self.checkpoints = keys, transport, sinks, checkpoints
+        self.replica = Replica(keys)
+        self.grants: dict[int, bytes] = {}
+        self.pending: Grant | None = None
+        self.persisted = -1
+        self.last_done: Done | None = None
+        self.finished = False
+        self.fetching = False
+
+    def start(self) -> None:
+        t = self.transport
+        t.subscribe(self.keys.grant, lambda _k, p: self._on_grant(p))
+        t.subscribe(self.keys.bb_all, self._on_sample)
+        if self.checkpoints:
+            t.query(self.keys.state(RECORDER), self._on_checkpoint)
+        else:
+            self._hello()
+
+    def _on_checkpoint(self, replies: list[tuple[str, bytes]]) -> None:
+        for _key, payload in replies:
+            try:
+                envelope = Envelope.decode(bytes(payload))
+            except CodecError:
+                continue
+            if envelope.owner == RECORDER:
+                state = envelope.v
+                self.persisted = state["persisted"]
+                self.grants = {int(t): bytes(g) for t, g in state["grants"]}
+                self.last_done = Done.decode(state["done"])
+        self._hello()
+
+    def _hello(self) -> None:
+        self.transport.declare_alive(self.keys.alive(RECORDER))
+        hello = Done(RECORDER, -1, {}, None, (), impl="recorder",
+                     extra={"resumed_at": self.persisted})
+        self.transport.put(self.keys.done(RECORDER), hello.encode())
+
+    def _on_sample(self, keyexpr: str, payload: bytes) -> None:
+        if self.replica.accept(keyexpr, payload) is not None and self.pending is not None:
+            self._try_persist()
+
+    def _on_grant(self, payload: bytes) -> None:
+        try:
+            grant = Grant.decode(bytes(payload))
+        except CodecError:
+            self.replica.dropped += 1
+            return
+        if not grant.final:
+            self.grants.setdefault(grant.tick, bytes(payload))
+        if RECORDER not in grant.due:
+            if grant.final and not grant.due:
+                self.finished = True
+            return
+        if grant.prev <= self.persisted:
+            if self.last_done is not None and self.last_done.tick == grant.tick:
+                self.transport.put(self.keys.done(RECORDER), self.last_done.encode())
+            return
+        self.pending = grant
+        self._try_persist()
+
+    def _missing(self, grant: Grant) -> list[str]:
+        return [k for k, s in grant.manifest.items() if not self.replica.has(k, s)]
+
+    def _try_persist(self) -> None:
+        grant = self.pending
+        missing = self._missing(grant)
+        if missing:
+            if not self.fetching:
+                self.fetching = True
+                self.transport.loop.call_later(FETCH_AFTER_S, lambda: self._fetch(grant))
+            return
+        self.pending = None
+        writes = [(k, self.replica.payload(k, grant.manifest[k])) for k in sorted(grant.manifest)]
+        closed = self.grants[grant.prev]
+        sim_ns = Grant.decode(closed).sim_ns
+        for sink in self.sinks:
+            sink.write_tick(grant.prev, sim_ns, closed, writes, grant.fingerprint)
+            sink.flush()
+        self.persisted = grant.prev
+        for old in [t for t in self.grants if t < grant.prev]:
+            del self.grants[old]
+        done = Done(RECORDER, grant.tick, {}, None, (), self.replica.dropped, self.replica.forged, "recorder")
+        self.last_done = done
+        if self.checkpoints:
+            state = {"persisted": self.persisted, "done": done.encode(),
+                     "grants": [[t, g] for t, g in sorted(self.grants.items())]}
+            self.transport.put(self.keys.state(RECORDER), Envelope(grant.tick, RECORDER, grant.tick + 1, state).encode())
+        self.transport.put(self.keys.done(RECORDER), done.encode())
+
+    def _fetch(self, grant: Grant) -> None:
+        self.fetching = False
+        if self.pending is not grant:
+            return
+        for key in self._missing(grant):
+            self.transport.query(self.keys.bb(key), self._on_fetched)
+        self.fetching = True
+        self.transport.loop.call_later(FETCH_AFTER_S * 4, lambda: self._fetch(grant))
+
+    def _on_fetched(self, replies: list[tuple[str, bytes]]) -> None:
+        for keyexpr, payload in replies:
+            self.replica.accept(keyexpr, payload)
+        if self.pending is not None:
+            self._try_persist()
+
+    def close(self, summary: dict) -> None:
+        for sink in self.sinks:
+            sink.close(summary)
+        self.transport.close()
