@@ -170,3 +170,25 @@ def test_max_abs_difference():
     assert max_abs_difference([1, "x"], [3, "x"]) == 2.0
     assert max_abs_difference({"a": 1}, {"b": 1}) is None
     assert max_abs_difference(np.zeros(2), np.zeros(3)) is None
+
+
+def test_replay_and_inspect_commands_report_and_exit(recording, capsys):
+    import json
+
+    from recorder.cli_support import inspect_main, replay_main
+
+    (a, _), result = recording
+    assert replay_main([str(a), "--live", "filter", "--json"]) == 0
+    last = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert last["equal"] and last["fingerprint"] == result.fingerprint and last["exit"] == 0
+    code = replay_main([str(a), "--live", "filter", "--impl", "test_recorder_replay:DriftingFilter"])
+    out = capsys.readouterr().out
+    assert code == 1 and "DIVERGED at tick 31, key filter/estimate, role filter" in out
+    assert replay_main([str(a), "--live", "radar"]) == 2
+    assert replay_main([str(a), "--impl", "x:Y"]) == 2  # which role? ambiguous without one --live
+    capsys.readouterr()
+    assert inspect_main([str(a), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert info["scenario"] == "replay-check" and info["seed"] == 11 and info["ticks"] == result.ticks
+    assert info["channels"]["filter/estimate"] == 30 and info["fingerprint"] == result.fingerprint
+    assert inspect_main([str(a / "missing.mcap")]) == 2
