@@ -164,6 +164,10 @@ class ThesisMCL:
         return Update(best_pose, best_probability, spread, grouped, relocalized, filtered.astype(np.int64),
                       hits, points.reshape(-1, 2))
 
+    def replace_map(self, model: SensorModel, plan: Any) -> None:
+        """Use an updated map from now on (functional/map_updates)."""
+        self.model, self.free, self.inside = model, plan.free_grid, plan.inside_grid
+
     # --- checkpoint ---------------------------------------------------------------------------
     def state(self) -> dict:
         return {"particles": self.particles.copy(), "streak": int(self.tracker.streak)}

@@ -1,0 +1,204 @@
+"""The `localizer` role: maps world/ranges and world/encoders to the chosen filter and publishes its estimate."""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from bus.errors import ScenarioError
+from bus.participant import Context, Participant, Snapshot
+from localizer.config import LocalizerConfig, parse_config, sensor_layout
+from localizer.estimate import decimate, estimate_entry
+from localizer.sensor_model import SensorModel
+from maps.polygon_map import PolygonMap
+from maps.scenario import load_maps
+from scenarios.robot import robot_config
+
+PARTICLE_ROWS = 500
+
+
+def _config(scenario: Any, params: Any) -> LocalizerConfig:
+    return parse_config(str(scenario.path), params)
+
+
+def build_plan(scenario: Any, config: LocalizerConfig, robot: Any) -> tuple[PolygonMap, Any]:
+    """The control system's plan with the localizer's clearance and wall thickness, and the MapSet."""
+    section = dict(scenario.section("maps"))
+    section["clearance_m"] = config.clearance_m if config.clearance_m is not None else robot.width_m / 2
+    if config.wall_thickness_m > 0:
+        section["wall_thickness_m"] = config.wall_thickness_m
+    maps = load_maps(scenario, section)
+    return maps.plan, maps
+
+
+class Localizer(Participant):
+    """Monte Carlo localization (impl 'thesis': the thesis's MCL; 'amcl': likelihood field, KLD, augmented).
+
+    Entries: estimate {x_m, y_m, theta_rad, probability, dispersion_m, grouped, localized, cycles_localized};
+    filtered {sensors (k,) int64, readings_m (k,), points (k, 2)}; particles (≤ 500, 4) x, y, θ, probability;
+    dropped: readings and encoder values rejected as malformed or non-finite so far.
+    """
+
+    role = "localizer"
+    period = 1
+    reads = ("world/ranges", "world/encoders", "functional/map_updates")
+
+    @classmethod
+    def check(cls, scenario: Any, spec: Any) -> None:
+        config = _config(scenario, spec.params)
+        robot = robot_config(scenario)
+        sensor_layout(str(scenario.path), robot)
+        plan, maps = build_plan(scenario, config, robot)
+        if plan.free_grid.free_index.size == 0:
+            raise ScenarioError(str(scenario.path), "maps.plan", "no free space left after the clearance",
+                                "lower roles.localizer.clearance_m")
+        if config.init == "region":
+            if maps.regions is None or config.init_region not in maps.regions.ids:
+                raise ScenarioError(str(scenario.path), "roles.localizer.init_region",
+                                    f"no region {config.init_region} in the regions DXF", "use an id of [maps].regions")
+
+    def setup(self, ctx: Context) -> None:
+        self.ctx = ctx
+        self.config = _config(ctx.scenario, ctx.params)
+        self.robot = robot_config(ctx.scenario)
+        self.layout = sensor_layout(str(ctx.scenario.path), self.robot)
+        self.base_plan, self.maps = build_plan(ctx.scenario, self.config, self.robot)
+        self.rng = ctx.rng
+        self.dropped = 0
+        self.map_version: int | None = None
+        self.map_ops: list = []
+        self.filter = self._make_filter(self.base_plan, self._model(self.base_plan, []))
+        self._initialise()
+        self.last: dict | None = None
+
+    # --- construction ---------------------------------------------------------------------------
+    def _model(self, plan: PolygonMap, ops: list) -> SensorModel:
+        c = self.config
+        added = [op for op in ops if op.get("op") == "add"]
+        if any(op.get("op") == "remove" for op in ops) or c.model == "exact":
+            return SensorModel(plan.segments_m, plan.bounds_m, self.layout, "exact")
+        extra = plan.segments_m[self.base_plan.segments_m.shape[0]:] if added else None
+        return SensorModel(self.base_plan.segments_m, self.base_plan.bounds_m, self.layout, "table",
+                           c.table_cell_m, c.table_n_theta, extra_segments_m=extra)
+
+    def _make_filter(self, plan: PolygonMap, model: SensorModel):
+        c = self.config
+        kin = c.kinematics(self.robot)
+        if c.impl == "amcl":
+            from localizer.amcl import AMCL
+            return AMCL(model, plan, kin, c, self.rng)
+        from localizer.mcl import ThesisMCL
+        return ThesisMCL(model, plan.free_grid, plan.inside_grid, kin, c.mcl_params(), self.rng)
+
+    def _initialise(self) -> None:
+        c = self.config
+        if c.init == "known":
+            x, y, theta = c.init_pose if c.init_pose is not None else self.robot.start_pose
+            self.filter.init_known(x, y, theta, c.init_pos_std_m, c.init_theta_std_rad, c.init_probability)
+        elif c.init == "region":
+            within = self.maps.regions.cells_within(c.init_region, self.base_plan.free_grid)
+            self.filter.init_uniform(within)
+        else:
+            self.filter.init_uniform()
+
+    # --- the tick -------------------------------------------------------------------------------
+    def _apply_map_updates(self, entry: Any) -> None:
+        if entry is None:
+            return
+        if not isinstance(entry, dict) or not isinstance(entry.get("version"), int) or \
+                not isinstance(entry.get("ops"), (list, tuple)):
+            self.dropped += 1
+            return
+        if entry["version"] == self.map_version:
+            return
+        try:
+            plan = self.base_plan.with_updates(entry["ops"])
+        except (ValueError, TypeError):
+            self.dropped += 1
+            return
+        self.map_version, self.map_ops = entry["version"], list(entry["ops"])
+        model = self._model(plan, self.map_ops)
+        self.filter.replace_map(model, plan)
+
+    def _encoders(self, entry: Any) -> dict | None:
+        if entry is None:
+            return None
+        names = ("speed_mps", "steer_rad") if self.robot.kind == "ackermann" else ("left_mps", "right_mps")
+        try:
+            values = {k: float(entry[k]) for k in names}
+        except (KeyError, TypeError, ValueError):
+            self.dropped += 1
+            return None
+        if not all(np.isfinite(v) for v in values.values()):
+            self.dropped += 1
+            return None
+        return values
+
+    def _ranges(self, entry: Any) -> np.ndarray | None:
+        if entry is None:
+            return None
+        try:
+            readings = np.asarray(entry["ranges_m"], dtype=np.float64).reshape(-1)
+        except (KeyError, TypeError, ValueError):
+            self.dropped += 1
+            return None
+        if readings.shape[0] != self.layout.n_sensors:
+            self.dropped += 1
+            return None
+        bad = ~np.isfinite(readings)
+        if bad.any():
+            self.dropped += int(np.count_nonzero(bad))
+            if bad.all():
+                return None
+            readings = np.where(bad, np.nan, readings)
+        return readings
+
+    def step(self, tick: int, bb: Snapshot) -> dict[str, Any]:
+        self._apply_map_updates(bb.get("functional/map_updates"))
+        if bb.changed("world/encoders"):
+            encoders = self._encoders(bb.get("world/encoders"))
+            if encoders is not None:
+                self.filter.motion(encoders, self.ctx.dt_s)
+        readings = self._ranges(bb.get("world/ranges")) if bb.changed("world/ranges") else None
+        if readings is not None:
+            u = self.filter.update(readings)
+            self.last = {"pose": u.pose, "probability": u.probability, "dispersion_m": u.dispersion_m,
+                         "grouped": u.grouped, "filtered": u.filtered, "readings": u.filtered_readings_m,
+                         "points": u.filtered_points_m}
+        return self._entries()
+
+    def _entries(self) -> dict[str, Any]:
+        particles = self.filter.particles
+        if self.last is None:
+            best = int(np.argmax(particles[:, 3]))
+            last = {"pose": particles[best, :3], "probability": float(particles[best, 3]),
+                    "dispersion_m": 0.0, "grouped": 0.0, "filtered": np.zeros(0, dtype=np.int64),
+                    "readings": np.zeros(0), "points": np.zeros((0, 2))}
+        else:
+            last = self.last
+        return {
+            "estimate": estimate_entry(last["pose"], last["probability"], last["dispersion_m"], last["grouped"],
+                                       self.filter.tracker),
+            "filtered": {"sensors": np.asarray(last["filtered"], dtype=np.int64),
+                         "readings_m": np.asarray(last["readings"], dtype=np.float64),
+                         "points": np.asarray(last["points"], dtype=np.float64).reshape(-1, 2)},
+            "particles": decimate(particles, PARTICLE_ROWS),
+            "dropped": int(self.dropped),
+        }
+
+    # --- checkpoint -----------------------------------------------------------------------------
+    def state(self) -> dict[str, Any]:
+        last = None if self.last is None else {k: (np.asarray(v) if k in ("pose", "filtered", "readings", "points")
+                                                   else v) for k, v in self.last.items()}
+        return {"impl": self.config.impl, "filter": self.filter.state(), "rng": self.rng.state(),
+                "dropped": self.dropped, "map_version": self.map_version, "map_ops": self.map_ops, "last": last}
+
+    def restore(self, state: dict[str, Any]) -> None:
+        self.rng.restore(state["rng"])
+        self.dropped = int(state["dropped"])
+        if state.get("map_version") is not None:
+            self._apply_map_updates({"version": state["map_version"], "ops": state["map_ops"]})
+        if state.get("impl") == self.config.impl:
+            self.filter.restore(state["filter"])
+        last = state.get("last")
+        self.last = None if last is None else dict(last)
