@@ -95,7 +95,8 @@ class Conductor:
         else:
             self.alive.discard(role)
             self.hello.pop(role, None)
-            if role in self.required and not self.finished:
+            leaving = self.grant is not None and self.grant.final and role not in self.grant.due
+            if role in self.required and self.started and not self.finished and not leaving:
                 self.pauses += 1
                 self.missing_since = time.monotonic()
 

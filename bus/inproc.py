@@ -56,7 +56,8 @@ class ObserverSink:
 
 
 def run_scenario(scenario: Scenario, observer: Observer | None = None, sinks: list[TickSink] | None = None,
-                 run_id: str = "inproc", impl_overrides: dict[str, str] | None = None) -> RunResult:
+                 run_id: str = "inproc", impl_overrides: dict[str, str] | None = None,
+                 on_tick: Callable[[int, Any], None] | None = None) -> RunResult:
     """Run `scenario` to its end in this process. `observer(tick, writes)` sees every tick's decoded writes;
     `sinks` (e.g. an MCAP writer) get every tick as it closes. Raises SimulationError when the run fails."""
     hub = InprocHub()
@@ -65,7 +66,7 @@ def run_scenario(scenario: Scenario, observer: Observer | None = None, sinks: li
     required = list(scenario.role_names) + ([RECORDER] if all_sinks else [])
     summaries: list[RunSummary] = []
     conductor = Conductor(keys, hub.transport(), required, scenario.ticks, scenario.dt_s, missing_timeout_s=0.0,
-                          on_finish=summaries.append)
+                          on_finish=summaries.append, on_tick=on_tick)
     overrides = impl_overrides or {}
     nodes = [make_node(scenario, role, keys, hub.transport(), impl=overrides.get(role), checkpoints=False)
              for role in scenario.role_names]
@@ -84,7 +85,8 @@ def run_scenario(scenario: Scenario, observer: Observer | None = None, sinks: li
     wall_s = time.perf_counter() - started
     summary = summaries[0]
     if recorder:
-        recorder.close({"fingerprint": summary.fingerprint, "ticks": summary.ticks})
+        hub.loop.drain()
+        recorder.close()
     if summary.error:
         raise SimulationError("conductor", summary.last_tick, None, summary.error)
     return RunResult(summary.fingerprint, summary.ticks, summary.sim_s, wall_s, summary.dropped, summary.forged,

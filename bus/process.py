@@ -66,6 +66,7 @@ def run_recorder(endpoint: str, run_id: str, credentials: Path | None, sinks: li
     node = RecordNode(RunKeys(run_id), transport, sinks)
     node.start()
     transport.loop.run(until=lambda: node.finished)
+    node.close()
     return node.persisted
 
 

@@ -33,6 +33,7 @@ class RecordNode:
         self.last_done: Done | None = None
         self.finished = False
         self.fetching = False
+        self.summary: dict = {}
 
     def start(self) -> None:
         t = self.transport
@@ -76,6 +77,7 @@ class RecordNode:
             self.grants.setdefault(grant.tick, bytes(payload))
         if RECORDER not in grant.due:
             if grant.final and not grant.due:
+                self.summary = {"fingerprint": grant.fingerprint.hex(), "last_tick": grant.prev}
                 self.finished = True
             return
         if grant.prev <= self.persisted:
@@ -129,7 +131,8 @@ class RecordNode:
         if self.pending is not None:
             self._try_persist()
 
-    def close(self, summary: dict) -> None:
+    def close(self) -> None:
+        """Close every sink with the run's deterministic summary (fingerprint, last tick) and leave."""
         for sink in self.sinks:
-            sink.close(summary)
+            sink.close(self.summary)
         self.transport.close()

@@ -1,0 +1,115 @@
+"""The embedded default of `simrob run`: a router and one process per role on loopback, conducted from here."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from bus.acl import OPERATOR, ROUTER_USER, Credentials
+from bus.conductor import RECORDER
+from bus.errors import SimulationError
+from bus.inproc import RunResult
+from bus.process import free_port, run_conductor, wait_for_port
+from scenarios.model import Scenario
+
+STOP_GRACE_S = 10.0
+
+
+def _cli(*args: str) -> list[str]:
+    return [sys.executable, "-m", "scenarios.cli", *args]
+
+
+class LocalStack:
+    """The processes of one run on this machine: router, roles, recorder. Stops them all on exit."""
+
+    def __init__(self, scenario: Scenario, run_dir: Path, run_id: str, record: bool, port: int | None = None):
+        self.scenario, self.run_dir, self.run_id, self.record = scenario, run_dir, run_id, record
+        self.port = port or free_port()
+        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        self.secrets = run_dir / "secrets" / "credentials.txt"
+        self.logs = run_dir / "logs"
+        self.processes: dict[str, subprocess.Popen] = {}
+
+    def common(self) -> list[str]:
+        return ["--scenario", str(self.scenario.path), "--seed", str(self.scenario.seed),
+                "--ticks", str(self.scenario.ticks), "--run-id", self.run_id]
+
+    def _spawn(self, name: str, args: list[str]) -> subprocess.Popen:
+        self.logs.mkdir(parents=True, exist_ok=True)
+        log = open(self.logs / f"{name}.log", "wb")
+        process = subprocess.Popen(_cli(*args), stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ),
+                                   cwd=os.getcwd())
+        self.processes[name] = process
+        return process
+
+    def start_router(self) -> None:
+        roles = list(self.scenario.role_names)
+        Credentials.generate(roles + [RECORDER, OPERATOR, ROUTER_USER]).write(self.secrets)
+        self._spawn("router", ["router", *self.common(), "--listen", self.endpoint,
+                               "--credentials", str(self.secrets)])
+        if not wait_for_port("127.0.0.1", self.port, 20.0):
+            raise SimulationError("router", None, self.endpoint, "the router did not start listening within 20 s; "
+                                  f"see {self.logs / 'router.log'}")
+
+    def start_role(self, role: str, impl: str | None = None) -> subprocess.Popen:
+        args = ["node", role, *self.common(), "--connect", self.endpoint, "--credentials", str(self.secrets)]
+        if role == RECORDER:
+            args += ["--out", str(self.run_dir)]
+        if impl:
+            args += ["--impl", impl]
+        return self._spawn(role, args)
+
+    def start_roles(self) -> None:
+        for role in self.scenario.role_names:
+            self.start_role(role)
+        if self.record:
+            self.start_role(RECORDER)
+
+    def stop(self) -> None:
+        deadline = time.monotonic() + STOP_GRACE_S
+        for name, process in self.processes.items():
+            if name == "router":
+                continue
+            try:
+                process.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+        router = self.processes.get("router")
+        if router is not None:
+            router.terminate()
+            try:
+                router.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                router.kill()
+                router.wait()
+
+    def failed_roles(self) -> dict[str, int]:
+        return {name: p.returncode for name, p in self.processes.items()
+                if name != "router" and p.returncode not in (0, None)}
+
+
+def run_zenoh(scenario: Scenario, run_dir: Path, run_id: str, record: bool, missing_timeout_s: float = 30.0,
+              on_tick=None) -> RunResult:
+    """Run `scenario` as separate processes over a local Zenoh router; raises SimulationError on failure."""
+    stack = LocalStack(scenario, run_dir, run_id, record)
+    started = time.perf_counter()
+    try:
+        stack.start_router()
+        stack.start_roles()
+        summary = run_conductor(scenario, stack.endpoint, run_id, stack.secrets, record, missing_timeout_s,
+                                on_tick=on_tick)
+    finally:
+        stack.stop()
+    wall_s = time.perf_counter() - started
+    if summary.error:
+        raise SimulationError("conductor", summary.last_tick, None, summary.error)
+    failed = stack.failed_roles()
+    if failed:
+        name = sorted(failed)[0]
+        raise SimulationError(name, None, None, f"process exited with code {failed[name]}; "
+                                                f"see {stack.logs / (name + '.log')}")
+    return RunResult(summary.fingerprint, summary.ticks, summary.sim_s, wall_s, summary.dropped, summary.forged,
+                     "zenoh", run_id, summary)

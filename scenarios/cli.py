@@ -1,0 +1,266 @@
+"""The `simrob` command line: run, check, list, and the per-process entry points of a distributed run."""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import signal
+import sys
+import time
+from pathlib import Path
+
+from bus.errors import ScenarioError, SimulationError
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+BENCHES = ("clock", "world", "localizer", "recorder", "r250")
+
+
+def _scenario(args) -> "Scenario":  # noqa: F821 - imported lazily to keep `simrob --help` fast
+    from scenarios.loader import load_scenario
+    return load_scenario(args.scenario).with_overrides(seed=args.seed, ticks=args.ticks)
+
+
+def default_run_id(scenario) -> str:
+    """Deterministic: the same scenario and seed give the same run id, hence byte-identical recordings."""
+    return f"{scenario.name}-s{scenario.seed}"
+
+
+def _clear_recording(run_dir: Path) -> None:
+    for old in list(run_dir.glob("run*.mcap")) + [run_dir / "run.json", run_dir / "run.rrd"]:
+        if old.is_file():
+            old.unlink()
+
+
+def _progress(total: int, quiet: bool):
+    """A progress callback `on_tick(tick, grant)` drawing a bar on stderr when it is a terminal."""
+    if quiet or not sys.stderr.isatty():
+        return None, lambda: None
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+    progress = Progress(TextColumn("tick {task.completed}/{task.total}"), BarColumn(), TimeRemainingColumn(),
+                        transient=True)
+    task = progress.add_task("run", total=total)
+    progress.start()
+    return (lambda tick, _grant: progress.update(task, completed=tick + 1)), progress.stop
+
+
+def cmd_run(args) -> int:
+    from bus.inproc import run_scenario
+    from bus.launcher import run_zenoh
+
+    scenario = _scenario(args)
+    run_id = args.run_id or default_run_id(scenario)
+    run_dir = Path(args.out) / run_id
+    record = not args.no_record
+    if record:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        _clear_recording(run_dir)
+    on_tick, stop_progress = _progress(scenario.ticks, args.json)
+    try:
+        if args.transport == "inproc":
+            sinks = []
+            if record:
+                from recorder.writer import RunWriter
+                sinks.append(RunWriter(run_dir / "run.mcap", scenario, run_id,
+                                       list(scenario.role_names)))
+            result = run_scenario(scenario, sinks=sinks, run_id=run_id, on_tick=on_tick)
+        else:
+            result = run_zenoh(scenario, run_dir, run_id, record, missing_timeout_s=args.timeout, on_tick=on_tick)
+    finally:
+        stop_progress()
+    report = result.as_dict()
+    report.update({"scenario": scenario.name, "seed": scenario.seed})
+    if record:
+        report["recording"] = str(run_dir / "run.mcap")
+    if args.json:
+        print(json.dumps(report))
+    else:
+        rtf = report["real_time_factor"]
+        print(f"scenario {scenario.name} (seed {scenario.seed}) over {result.transport}")
+        print(f"  ticks        {result.ticks}   sim {result.sim_s:.2f} s   wall {result.wall_s:.2f} s   "
+              f"real-time factor {rtf:.1f}x")
+        print(f"  dropped      {result.dropped}   forged {result.forged}   pauses {result.summary.pauses}")
+        if record:
+            print(f"  recording    {report['recording']}")
+        print(f"  fingerprint  {result.fingerprint}")
+    return EXIT_OK
+
+
+def cmd_check(args) -> int:
+    from scenarios.loader import load_scenario
+    scenario = load_scenario(args.scenario)
+    print(f"{scenario.path}: ok ({scenario.name}: {len(scenario.roles)} roles, {scenario.ticks} ticks of "
+          f"{scenario.dt_s:g} s, {len(scenario.events)} events)")
+    return EXIT_OK
+
+
+def cmd_scenarios(args) -> int:
+    from scenarios.loader import list_scenarios, load_scenario
+    rows = []
+    for name in list_scenarios():
+        try:
+            scenario = load_scenario(name)
+            rows.append({"name": name, "description": scenario.description, "roles": list(scenario.role_names),
+                         "ticks": scenario.ticks})
+        except ScenarioError as exc:
+            rows.append({"name": name, "description": f"INVALID: {exc}", "roles": [], "ticks": 0})
+    if args.json:
+        print(json.dumps(rows))
+    else:
+        width = max((len(r["name"]) for r in rows), default=4)
+        for row in rows:
+            print(f"{row['name']:<{width}}  {row['description']}")
+    return EXIT_OK
+
+
+def cmd_node(args) -> int:
+    from bus.conductor import RECORDER
+    from bus.process import run_recorder, run_role
+
+    scenario = _scenario(args)
+    run_id = args.run_id or default_run_id(scenario)
+    credentials = Path(args.credentials) if args.credentials else None
+    if args.role == RECORDER:
+        from recorder.layout import segment_paths
+        from recorder.writer import RunWriter
+        out = Path(args.out)
+        roles = list(scenario.role_names)
+        writer = (RunWriter.resume(out, scenario, run_id, roles) if segment_paths(out)
+                  else RunWriter(out / "run.mcap", scenario, run_id, roles))
+        run_recorder(args.connect, run_id, credentials, [writer])
+        return EXIT_OK
+    run_role(scenario, args.role, args.connect, run_id, credentials, impl=args.impl)
+    return EXIT_OK
+
+
+def cmd_router(args) -> int:
+    import zenoh
+    from bus.acl import ROUTER_USER, access_control, router_config
+    from bus.keys import RunKeys
+    from bus.process import own_password
+
+    scenario = _scenario(args)
+    run_id = args.run_id or default_run_id(scenario)
+    credentials = Path(args.credentials)
+    acl = None if args.no_acl else access_control(RunKeys(run_id), list(scenario.role_names))
+    config = router_config(args.listen, credentials, acl, own_password(credentials, ROUTER_USER))
+    session = zenoh.open(zenoh.Config.from_json5(config))
+    stopping = []
+    signal.signal(signal.SIGTERM, lambda *_: stopping.append(True))
+    print(f"router for run {run_id} listening on {', '.join(args.listen)}", flush=True)
+    try:
+        while not stopping:
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        pass
+    session.close()
+    return EXIT_OK
+
+
+def cmd_conductor(args) -> int:
+    from bus.process import run_conductor
+    scenario = _scenario(args)
+    run_id = args.run_id or default_run_id(scenario)
+    summary = run_conductor(scenario, args.connect, run_id, Path(args.credentials) if args.credentials else None,
+                            record=not args.no_record, missing_timeout_s=args.timeout)
+    report = {"fingerprint": summary.fingerprint, "ticks": summary.ticks, "sim_s": summary.sim_s,
+              "dropped": summary.dropped, "forged": summary.forged, "pauses": summary.pauses,
+              "error": summary.error, "transport": "zenoh", "run_id": run_id}
+    print(json.dumps(report), flush=True)
+    if summary.error:
+        print(f"error: {summary.error}", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+def cmd_bench(args) -> int:
+    module = importlib.import_module(f"bench.{args.name}")
+    return module.main(args.rest)
+
+
+def cmd_experiment(args) -> int:
+    module = importlib.import_module("scenarios.experiments")
+    return module.main([args.name, *args.rest])
+
+
+def _add_scenario_options(p: argparse.ArgumentParser, positional: bool) -> None:
+    if positional:
+        p.add_argument("scenario", help="a name from `simrob scenarios` or a path to a scenario TOML file")
+    else:
+        p.add_argument("--scenario", required=True, help="a scenario name or TOML path")
+    p.add_argument("--seed", type=int, help="override the scenario's R250 seed")
+    p.add_argument("--ticks", type=int, help="override the run length in ticks")
+    p.add_argument("--run-id", help="the run's id (default: <scenario>-s<seed>)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="simrob", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("run", help="run a scenario to its end and print a summary")
+    _add_scenario_options(p, positional=True)
+    p.add_argument("--transport", choices=("zenoh", "inproc"), default="zenoh",
+                   help="zenoh: one process per role through a local router (default); inproc: one process")
+    p.add_argument("--out", default="runs", help="folder of run folders (default: runs)")
+    p.add_argument("--no-record", action="store_true", help="do not write runs/<run_id>/run.mcap")
+    p.add_argument("--timeout", type=float, default=30.0, help="seconds a required role may be missing")
+    p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("check", help="validate a scenario file")
+    p.add_argument("scenario")
+    p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser("scenarios", help="list the shipped scenarios")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_scenarios)
+
+    p = sub.add_parser("node", help="run one role as a process (for compose and other hosts)")
+    p.add_argument("role")
+    _add_scenario_options(p, positional=False)
+    p.add_argument("--connect", required=True, help="the router's endpoint, e.g. tcp/10.0.0.5:7447")
+    p.add_argument("--credentials", help="the run's credentials file (user:password lines) or a password file")
+    p.add_argument("--impl", help="another implementation module:Class for this role")
+    p.add_argument("--out", default="runs", help="recorder only: the run folder to write run.mcap into")
+    p.set_defaults(func=cmd_node)
+
+    p = sub.add_parser("router", help="a Zenoh router with the run's access control")
+    _add_scenario_options(p, positional=False)
+    p.add_argument("--listen", action="append", required=True, help="endpoint to listen on, e.g. tcp/0.0.0.0:7447")
+    p.add_argument("--credentials", required=True, help="the run's credentials file (user:password lines)")
+    p.add_argument("--no-acl", action="store_true", help="authenticate but do not restrict writes (tests only)")
+    p.set_defaults(func=cmd_router)
+
+    p = sub.add_parser("conductor", help="the lockstep clock of a distributed run")
+    _add_scenario_options(p, positional=False)
+    p.add_argument("--connect", required=True)
+    p.add_argument("--credentials")
+    p.add_argument("--no-record", action="store_true", help="do not wait for a recorder")
+    p.add_argument("--timeout", type=float, default=60.0, help="seconds a required role may be missing")
+    p.set_defaults(func=cmd_conductor)
+
+    p = sub.add_parser("bench", help="benchmarks: " + ", ".join(BENCHES))
+    p.add_argument("name", choices=BENCHES)
+    p.add_argument("rest", nargs=argparse.REMAINDER)
+    p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("experiment", help="the thesis's experiments, beside its tables")
+    p.add_argument("name")
+    p.add_argument("rest", nargs=argparse.REMAINDER)
+    p.set_defaults(func=cmd_experiment)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ScenarioError as exc:
+        print(f"simrob: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except (SimulationError, ConnectionError) as exc:
+        print(f"simrob: run failed: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+
+
+if __name__ == "__main__":
+    sys.exit(main())
