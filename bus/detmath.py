@@ -63,7 +63,7 @@ _PI_O_4 = 7.8539816339744827900e-01
 _TWO_PI = 2.0 * _PI  # the float64 2*pi, the period of the fmod pre-reduction
 _TWO_PI_HI = float.fromhex("0x1.921fb548p+2")
 _TWO_PI_LO = -3.4822062782016664e-09
-_WRAP_EXACT_LIMIT = 2.0**40  # |a| below: Cody-Waite reduction; above: fmod by the float 2*pi
+_WRAP_EXACT_LIMIT = 2.0**25  # |a| below: Cody-Waite reduction (k < 2**23); above: fmod by the float 2*pi
 
 
 def _as_float64(value: Any) -> tuple[np.ndarray, bool]:
@@ -233,10 +233,11 @@ def atan2(y: Any, x: Any) -> np.ndarray | float:
 def wrap_angle(angle_rad: Any) -> np.ndarray | float:
     """An angle in rad -> the same direction in [-pi, pi) (pi = the float64 math.pi); inf, nan -> nan.
 
-    The reduction subtracts a multiple of the exact 2*pi (a two-part constant), so the result is
-    within 1 ulp of the exact reduced angle for |angle| < 2**40 rad; a direction within rounding of
-    the +-pi boundary gives -pi (so wrap_angle(math.pi) == -math.pi). Larger angles are first
-    reduced exactly by the float64 2*pi with `fmod`, which keeps the range but not the far digits.
+    For |angle| < 2**25 rad the reduction subtracts k times the exact 2*pi (a two-part constant,
+    k * head exact), so the result is within 1 ulp of pi of the exactly reduced angle; a direction
+    within rounding of the +-pi boundary gives -pi (wrap_angle(math.pi) == -math.pi). Larger
+    angles are reduced exactly by the float64 2*pi with `fmod`, off by (angle / 2pi) * 2.4e-16,
+    below a quarter of the angle's own ulp.
     """
     a, scalar = _as_float64(angle_rad)
     with np.errstate(all="ignore"):
