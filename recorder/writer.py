@@ -30,8 +30,9 @@ from scenarios.model import Scenario
 VERSIONED_PACKAGES = ("simrob", "numpy", "msgpack", "eclipse-zenoh", "trimesh", "mcap", "rerun-sdk")
 #: Chunks close at every flush (one per tick); this bound only splits a tick larger than it.
 CHUNK_SIZE_BYTES = 4 * 1024 * 1024
-#: Fixed so that equal calls give equal bytes; zstd at its default level is deterministic per version.
-COMPRESSION = CompressionType.ZSTD
+#: Fixed so that equal calls give equal bytes. Uncompressed: blackboard payloads are mostly float64
+#: arrays that zstd shrank by ~8% at ~1.5x the write time, and the bytes then depend on no codec's version.
+COMPRESSION = CompressionType.NONE
 _MEDIA_TYPES = {".toml": "application/toml", ".dxf": "image/vnd.dxf", ".obj": "model/obj", ".stl": "model/stl",
                 ".json": "application/json", ".yaml": "application/yaml", ".yml": "application/yaml",
                 ".png": "image/png", ".pgm": "image/x-portable-graymap", ".txt": "text/plain",
@@ -245,7 +246,7 @@ class RunWriter:
         now = time.time()
         segments[self.path.name] = {
             "started_utc": datetime.fromtimestamp(self._started_wall, timezone.utc).isoformat(),
-            "wall_s": round(time.monotonic() - self._started_mono, 6),
+            "recorder_open_s": round(time.monotonic() - self._started_mono, 6),
             "host": socket.gethostname(), "pid": os.getpid(), "python": sys.version.split()[0],
             "platform": platform.platform(), "updated_utc": datetime.fromtimestamp(now, timezone.utc).isoformat(),
             **facts,

@@ -42,8 +42,9 @@ def test_equal_calls_give_byte_identical_files(tmp_path, scenario):
     time.sleep(0.01)
     second = record(tmp_path / "b", load_scenario(scenario.path))
     assert first.read_bytes() == second.read_bytes()
-    assert socket.gethostname().encode() not in first.read_bytes()
-    assert json.loads((tmp_path / "a" / "run.json").read_text())["segments"]["run.mcap"]["wall_s"] == 1.5
+    sidecar = json.loads((tmp_path / "a" / "run.json").read_text())["segments"]["run.mcap"]
+    assert sidecar["wall_s"] == 1.5 and sidecar["host"] == socket.gethostname()
+    assert sidecar["started_utc"][:19].encode() not in first.read_bytes()
 
 
 def test_a_different_tick_changes_the_bytes(tmp_path, scenario):
