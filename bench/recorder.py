@@ -1,0 +1,124 @@
+"""Recorder benchmark: messages and MB per second persisted with a flush per tick, and a run's slow-down.
+
+Speeds are printed with ratios against baselines measured in the same process: per-tick flushing
+against one flush every 100 ticks, and a full in-process run with the recorder against without it.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+from recorder import synthetic
+from recorder.writer import RunWriter
+
+
+def _write(folder: Path, scenario, items, flush_every: int) -> tuple[float, RunWriter]:
+    started = time.perf_counter()
+    writer = RunWriter(folder / "run.mcap", scenario, "bench", ["world", "localizer"])
+    for item in items:
+        writer.write_tick(item.tick, item.sim_ns, item.grant, item.writes, item.fingerprint)
+        if item.tick % flush_every == 0:
+            writer.flush()
+    writer.close({"ticks": len(items)})
+    return time.perf_counter() - started, writer
+
+
+def writer_speed(ticks: int, particles: int, rays: int, repeats: int) -> dict:
+    """Best-of-`repeats` writer throughput on synthetic ticks (world/truth, world/ranges every tick,
+    localizer/estimate and (particles, 4) float64 localizer/particles every other tick)."""
+    with tempfile.TemporaryDirectory(prefix="simrob-bench-") as tmp:
+        root = Path(tmp)
+        scenario = synthetic.write_scenario(root / "scenario")
+        items = list(synthetic.ticks(ticks, particles=particles, rays=rays))
+        best: dict[int, tuple[float, RunWriter]] = {}
+        for repeat in range(repeats):
+            for every in (1, 100):
+                elapsed, writer = _write(root / f"r{repeat}-{every}", scenario, items, every)
+                if every not in best or elapsed < best[every][0]:
+                    best[every] = (elapsed, writer)
+        elapsed, writer = best[1]
+        size_mb = (root / "r0-1" / "run.mcap").stat().st_size / 1e6
+    return {"ticks": ticks, "particles": particles, "messages": writer.messages,
+            "payload_mb": writer.bytes / 1e6, "file_mb": size_mb, "seconds": elapsed,
+            "messages_per_s": writer.messages / elapsed, "mb_per_s": writer.bytes / 1e6 / elapsed,
+            "ticks_per_s": ticks / elapsed, "flush_per_tick_vs_every_100": elapsed / best[100][0]}
+
+
+def run_slowdown(scenario_name: str, repeats: int) -> dict:
+    """Wall time of an in-process run with a RunWriter sink against the same run without one (best of)."""
+    from bus.inproc import run_scenario
+    from scenarios.loader import load_scenario
+
+    scenario = load_scenario(scenario_name)
+    plain, idle, recorded, fingerprints = [], [], [], set()
+    with tempfile.TemporaryDirectory(prefix="simrob-bench-") as tmp:
+        for repeat in range(repeats):
+            started = time.perf_counter()
+            fingerprints.add(run_scenario(scenario, run_id="bench").fingerprint)
+            plain.append(time.perf_counter() - started)
+            started = time.perf_counter()
+            fingerprints.add(run_scenario(scenario, sinks=[_NullSink()], run_id="bench").fingerprint)
+            idle.append(time.perf_counter() - started)
+            writer = RunWriter(Path(tmp) / f"r{repeat}" / "run.mcap", scenario, "bench", list(scenario.role_names))
+            started = time.perf_counter()
+            fingerprints.add(run_scenario(scenario, sinks=[writer], run_id="bench").fingerprint)
+            recorded.append(time.perf_counter() - started)
+    return {"scenario": scenario_name, "ticks": scenario.ticks, "without_s": min(plain), "null_sink_s": min(idle),
+            "with_s": min(recorded), "slowdown": min(recorded) / min(plain),
+            "writer_slowdown": min(recorded) / min(idle), "same_fingerprint": len(fingerprints) == 1}
+
+
+class _NullSink:
+    """A tick sink that keeps nothing: the recorder role's lockstep cost without the MCAP writer."""
+
+    def write_tick(self, tick, sim_ns, grant, writes, fingerprint) -> None:
+        pass
+
+    def flush(self) -> None:
+        pass
+
+    def close(self, summary: dict) -> None:
+        pass
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="simrob bench recorder", description=__doc__)
+    parser.add_argument("--ticks", type=int, default=2000)
+    parser.add_argument("--particles", type=int, default=1000)
+    parser.add_argument("--rays", type=int, default=24)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--scenario", default=None,
+                        help="scenario for the slow-down of a full run (default: trinity, else counters)")
+    parser.add_argument("--json", action="store_true", help="print a JSON object as the last line")
+    args = parser.parse_args(argv)
+    result = {"writer": writer_speed(args.ticks, args.particles, args.rays, args.repeats)}
+    w = result["writer"]
+    print(f"writer, flush per tick: {w['messages_per_s']:.0f} messages/s, {w['mb_per_s']:.1f} MB/s, "
+          f"{w['ticks_per_s']:.0f} ticks/s ({w['messages']} messages, {w['payload_mb']:.1f} MB payload, "
+          f"{w['file_mb']:.1f} MB file); per-tick flush costs x{w['flush_per_tick_vs_every_100']:.2f} "
+          "against a flush every 100 ticks")
+    name = args.scenario
+    if name is None:
+        from scenarios.loader import list_scenarios
+        name = "trinity" if "trinity" in list_scenarios() else "counters"
+    try:
+        result["run"] = run_slowdown(name, args.repeats)
+    except Exception as exc:  # noqa: BLE001 - the runtime may not run this scenario yet; say why
+        result["run"] = {"scenario": name, "error": f"{type(exc).__name__}: {exc}"}
+        print(f"run slow-down: not measured ({result['run']['error']})")
+    else:
+        r = result["run"]
+        print(f"run {r['scenario']} ({r['ticks']} ticks): {r['without_s']:.3f} s without recorder, "
+              f"{r['with_s']:.3f} s with: slow-down x{r['slowdown']:.3f} "
+              f"({'same' if r['same_fingerprint'] else 'DIFFERENT'} fingerprint); the MCAP writer alone "
+              f"x{r['writer_slowdown']:.3f} against the recorder role with a null sink ({r['null_sink_s']:.3f} s)")
+    if args.json:
+        print(json.dumps(result, sort_keys=True))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
