@@ -1,0 +1,1 @@
+"""SimRob3D as the `world` role: ground truth, kinematics, range sensors, encoders, moving obstacles, edits."""

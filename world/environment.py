@@ -1,0 +1,139 @@
+"""The world's geometry at one instant: named solids, their combined mesh, batched ray casts, collisions."""
+from __future__ import annotations
+
+import numpy as np
+import shapely
+import trimesh
+from shapely.geometry.base import BaseGeometry
+from trimesh.ray.ray_pyembree import RayMeshIntersector
+
+from world.shapes import Solid, place
+
+#: Ray distances are rounded to this many decimals (1e-9 m) after the exact float64 re-computation.
+DISTANCE_DECIMALS = 9
+
+
+class Environment:
+    """Named solids placed at poses (x_m, y_m, theta_rad), in insertion order.
+
+    The combined triangle mesh and the Embree scene are rebuilt lazily after any change; a ray cast
+    takes every ray of a tick in one call. Embree (float32, ISA picked at run time) only chooses the
+    first triangle each ray hits; the distance to that triangle's plane is then re-computed in float64
+    with elementwise operations and rounded to 1e-9 m, so readings do not depend on Embree's ISA.
+    """
+
+    def __init__(self) -> None:
+        self._solids: dict[str, Solid] = {}
+        self._poses: dict[str, tuple[float, float, float]] = {}
+        self._placed: dict[str, tuple[np.ndarray, BaseGeometry]] = {}
+        self._dirty = True
+
+    # editing -----------------------------------------------------------------------------------
+    def __contains__(self, name: str) -> bool:
+        return name in self._solids
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(self._solids)
+
+    def pose(self, name: str) -> tuple[float, float, float]:
+        return self._poses[name]
+
+    def add(self, name: str, solid: Solid, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+        if name in self._solids:
+            raise KeyError(f"object {name!r} already exists")
+        self._solids[name] = solid
+        self.move(name, pose)
+
+    def remove(self, name: str) -> None:
+        del self._solids[name], self._poses[name], self._placed[name]
+        self._dirty = True
+
+    def move(self, name: str, pose: tuple[float, float, float]) -> None:
+        pose = (float(pose[0]), float(pose[1]), float(pose[2]))
+        if self._poses.get(name) == pose and name in self._placed:
+            return
+        self._poses[name] = pose
+        self._placed[name] = place(self._solids[name], pose)
+        self._dirty = True
+
+    # derived structures ------------------------------------------------------------------------
+    def _rebuild(self) -> None:
+        names = list(self._solids)
+        vertices, faces, owners, offset = [], [], [], 0
+        for i, name in enumerate(names):
+            v = self._placed[name][0]
+            f = self._solids[name].faces
+            vertices.append(v)
+            faces.append(f + offset)
+            owners.append(np.full(f.shape[0], i, dtype=np.int64))
+            offset += v.shape[0]
+        self._names = names
+        if faces:
+            self._vertices = np.vstack(vertices)
+            self._faces = np.vstack(faces)
+            self._owners = np.concatenate(owners)
+            mesh = trimesh.Trimesh(self._vertices, self._faces, process=False, validate=False)
+            self._caster = RayMeshIntersector(mesh)
+            tri = self._vertices[self._faces]
+            self._v0 = tri[:, 0]
+            e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+            self._normals = np.column_stack([e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1],
+                                             e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2],
+                                             e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]])
+        else:
+            self._faces = np.zeros((0, 3), dtype=np.int64)
+            self._caster = None
+        outlines = [self._placed[n][1] for n in names]
+        self._tree = shapely.STRtree(outlines)
+        self._outlines = outlines
+        self._dirty = False
+
+    @property
+    def triangle_count(self) -> int:
+        if self._dirty:
+            self._rebuild()
+        return int(self._faces.shape[0])
+
+    def mesh(self) -> trimesh.Trimesh:
+        """The combined mesh (for export and display)."""
+        if self._dirty:
+            self._rebuild()
+        return trimesh.Trimesh(self._vertices, self._faces, process=False)
+
+    # queries -----------------------------------------------------------------------------------
+    def cast(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """First hits of rays (n, 3) origins and unit directions, m: (distance (n,) float64 m, inf when
+        nothing is hit; owner (n,) int index into `names`, -1 when nothing is hit), in one Embree call."""
+        if self._dirty:
+            self._rebuild()
+        n = origins.shape[0]
+        distance = np.full(n, np.inf)
+        owner = np.full(n, -1, dtype=np.int64)
+        if self._caster is None or n == 0:
+            return distance, owner
+        tri = np.asarray(self._caster.intersects_first(origins, directions), dtype=np.int64)
+        hit = np.flatnonzero(tri >= 0)
+        if hit.size:
+            t_ids = tri[hit]
+            nrm, v0 = self._normals[t_ids], self._v0[t_ids]
+            o, d = origins[hit], directions[hit]
+            num = nrm[:, 0] * (v0[:, 0] - o[:, 0]) + nrm[:, 1] * (v0[:, 1] - o[:, 1]) + nrm[:, 2] * (v0[:, 2] - o[:, 2])
+            den = nrm[:, 0] * d[:, 0] + nrm[:, 1] * d[:, 1] + nrm[:, 2] * d[:, 2]
+            t = np.round(num / den, DISTANCE_DECIMALS)
+            good = t >= 0
+            distance[hit[good]] = t[good]
+            owner[hit[good]] = self._owners[t_ids[good]]
+        return distance, owner
+
+    def owner_name(self, index: int) -> str:
+        return self._names[index]
+
+    def collision(self, footprint: BaseGeometry, ignore: frozenset[str] = frozenset()) -> str | None:
+        """The first object (insertion order) whose outline intersects the footprint, or None."""
+        if self._dirty:
+            self._rebuild()
+        for i in sorted(int(k) for k in self._tree.query(footprint, predicate="intersects")):
+            if self._names[i] not in ignore:
+                return self._names[i]
+        return None
