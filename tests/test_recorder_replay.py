@@ -30,14 +30,14 @@ dt_s = 0.1
 ticks = 60
 
 [roles.walker]
-impl = "test_recorder_replay:Walker"
+impl = "{module}:Walker"
 
 [roles.sensor]
-impl = "test_recorder_replay:Sensor"
+impl = "{module}:Sensor"
 period = 2
 
 [roles.filter]
-impl = "test_recorder_replay:Filter"
+impl = "{module}:Filter"
 
 [[events]]
 at_tick = 20
@@ -104,7 +104,7 @@ class DriftingFilter(Filter):
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
     folder = tmp_path_factory.mktemp("replay")
-    (folder / "scenario.toml").write_text(TOML, encoding="utf-8")
+    (folder / "scenario.toml").write_text(TOML.format(module=__name__), encoding="utf-8")
     scenario = load_scenario(folder / "scenario.toml")
     paths = []
     for name in ("a", "b"):
@@ -149,7 +149,7 @@ def test_replay_until_a_tick_stops_there(recording):
 
 def test_a_changed_role_is_caught_at_the_right_tick_and_key(recording):
     (a, _), _ = recording
-    replayed = replay(a, live=["filter"], impl_overrides={"filter": "test_recorder_replay:DriftingFilter"})
+    replayed = replay(a, live=["filter"], impl_overrides={"filter": f"{__name__}:DriftingFilter"})
     assert not replayed.equal
     divergence = replayed.first_divergence
     assert (divergence.tick, divergence.key, divergence.role) == (31, "filter/estimate", "filter")
@@ -162,7 +162,7 @@ def test_bad_replay_requests_are_errors(recording):
     with pytest.raises(RecordingError, match="no role 'radar'"):
         replay(a, live=["radar"])
     with pytest.raises(RecordingError, match="not live"):
-        replay(a, live=["walker"], impl_overrides={"filter": "test_recorder_replay:DriftingFilter"})
+        replay(a, live=["walker"], impl_overrides={"filter": f"{__name__}:DriftingFilter"})
 
 
 def test_max_abs_difference():
@@ -181,7 +181,7 @@ def test_replay_and_inspect_commands_report_and_exit(recording, capsys):
     assert replay_main([str(a), "--live", "filter", "--json"]) == 0
     last = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert last["equal"] and last["fingerprint"] == result.fingerprint and last["exit"] == 0
-    code = replay_main([str(a), "--live", "filter", "--impl", "test_recorder_replay:DriftingFilter"])
+    code = replay_main([str(a), "--live", "filter", "--impl", f"{__name__}:DriftingFilter"])
     out = capsys.readouterr().out
     assert code == 1 and "DIVERGED at tick 31, key filter/estimate, role filter" in out
     assert replay_main([str(a), "--live", "radar"]) == 2
@@ -192,3 +192,20 @@ def test_replay_and_inspect_commands_report_and_exit(recording, capsys):
     assert info["scenario"] == "replay-check" and info["seed"] == 11 and info["ticks"] == result.ticks
     assert info["channels"]["filter/estimate"] == 30 and info["fingerprint"] == result.fingerprint
     assert inspect_main([str(a / "missing.mcap")]) == 2
+
+
+@pytest.fixture(scope="module")
+def counters(tmp_path_factory):
+    scenario = load_scenario("counters")
+    folder = tmp_path_factory.mktemp("counters")
+    writer = RunWriter(folder / "run.mcap", scenario, "counters-1", list(scenario.role_names))
+    return folder, bus_inproc.run_scenario(scenario, sinks=[writer], run_id="counters-1"), scenario
+
+
+@pytest.mark.parametrize("live", [None, "alpha", "beta", "gamma", "delta", "director"])
+def test_the_shipped_counters_replay_with_any_role_live(counters, live):
+    folder, result, scenario = counters
+    assert RunReader(folder).metadata["scenario_source"] == "counters/scenario.toml"
+    replayed = replay(folder, live=None if live is None else [live])
+    assert replayed.equal, replayed.first_divergence
+    assert replayed.fingerprint == result.fingerprint and replayed.warnings == ()
