@@ -27,3 +27,16 @@ test-fast: setup
 
 clean:
 	rm -rf $(VENV) runs build *.egg-info
+
+# Container images. No registry is needed: base-image makes simrob-base:bookworm from Debian
+# packages (root, debootstrap; skipped when it exists) and image builds simrob:latest on it.
+BASE_IMAGE ?= simrob-base:bookworm
+IMAGE      ?= simrob:latest
+
+.PHONY: base-image image
+
+base-image:
+	BASE_IMAGE=$(BASE_IMAGE) bash docker/build-base.sh
+
+image: base-image
+	docker build --build-arg BASE=$(BASE_IMAGE) -t $(IMAGE) .
