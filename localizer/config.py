@@ -50,8 +50,8 @@ class LocalizerConfig:
     group_radius_m: float = 0.05
     noise_distance: float = 0.10
     noise_turn: float = 0.10
-    noise_xy_m: float = 0.001
-    noise_theta_rad: float = 0.005
+    noise_xy_m: float = 0.0005
+    noise_theta_rad: float = 0.002
     model: str = "table"
     table_cell_m: float = 0.01
     table_n_theta: int = 360

@@ -28,13 +28,13 @@ def dispersion(xy: np.ndarray, similarity: np.ndarray, best: int, rule: Localize
 
     The group is the particles with similarity >= rule.group_similarity. Dispersion is their mean
     distance to the best particle (an O(N) stand-in for the mean distance among them; all particles
-    when the group is empty). Grouped share is the fraction of all N particles that are in the group
-    and within rule.group_radius_m of the best particle.
+    when the group is empty). Grouped share is the fraction of all N particles within
+    rule.group_radius_m of the best particle (the "dispersion area").
     """
     d = np.sqrt((xy[:, 0] - xy[best, 0]) ** 2 + (xy[:, 1] - xy[best, 1]) ** 2)
     group = similarity >= rule.group_similarity
     spread = float(d[group].mean()) if group.any() else float(d.mean())
-    grouped = float(np.count_nonzero(group & (d <= rule.group_radius_m))) / xy.shape[0]
+    grouped = float(np.count_nonzero(d <= rule.group_radius_m)) / xy.shape[0]
     return spread, grouped
 
 

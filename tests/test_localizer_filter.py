@@ -1,0 +1,123 @@
+"""The thesis's MCL on the Trinity plan against a small synthetic robot (exact ray cast + noise).
+
+Trinity (2.48 x 2.48 m, four rooms); the robot drives the central corridor and the west rooms:
+
+    +-----+--+-----+
+    | r1  d  | r2  |      start (1.15, 0.20) heading north, waypoints through corridor_c,
+    +--  -+  +-d---+      corridor_w, room4 and back
+    |  cw       ce |
+    +-d--++  +--+--+
+    | r4  |  |  d r3
+    +-----+--+--+--+
+"""
+import math
+from pathlib import Path
+from types import MappingProxyType, SimpleNamespace
+
+import numpy as np
+import pytest
+
+from bus.r250 import R250
+from localizer.estimate import LocalizedRule, RuleTracker, dispersion
+from localizer.mcl import MCLParams, ThesisMCL
+from localizer.motion import Kinematics
+from localizer.sensor_model import SensorLayout, SensorModel
+from localizer.synthetic import SyntheticRobot
+from maps.scenario import load_maps
+
+TRINITY = Path(__file__).resolve().parents[1] / "scenarios" / "trinity"
+WAYPOINTS = np.array([[1.15, 0.2], [1.15, 1.2], [0.4, 1.23], [0.6, 0.5], [0.63, 1.23], [1.15, 1.25], [1.15, 2.2],
+                      [0.5, 2.1], [1.15, 2.1], [1.15, 0.2]])
+LAYOUT = SensorLayout.ring(16, 0.03)
+
+
+def trinity_plan():
+    sc = SimpleNamespace(path=TRINITY / "scenario.toml", resolve=lambda rel: (TRINITY / rel).resolve(),
+                         section=lambda name: MappingProxyType({}))
+    return load_maps(sc, {"plan": "plan.dxf", "clearance_m": 0.03}).plan
+
+
+PLAN = trinity_plan()
+MODEL = SensorModel(PLAN.segments_m, PLAN.bounds_m, LAYOUT)
+
+
+def make_filter(n, seed, **params):
+    return ThesisMCL(MODEL, PLAN.free_grid, PLAN.inside_grid, Kinematics("ackermann", wheelbase_m=0.06),
+                     MCLParams(n_particles=n, **params), R250(seed))
+
+
+def drive(mcl, robot, cycles, on_cycle=None):
+    errors, localized = [], []
+    for k in range(cycles):
+        if on_cycle:
+            on_cycle(k, robot)
+        encoders, readings = robot.tick()
+        mcl.motion(encoders, robot.dt_s)
+        u = mcl.update(readings)
+        errors.append(math.hypot(u.pose[0] - robot.pose[0], u.pose[1] - robot.pose[1]))
+        localized.append(mcl.tracker.localized)
+    return np.array(errors), np.array(localized)
+
+
+def test_dispersion_and_grouped_share_on_a_hand_made_set():
+    rule = LocalizedRule()
+    xy = np.array([[1.0, 1.0], [1.01, 1.0], [1.0, 1.03], [2.0, 2.0]])
+    sim = np.array([0.99, 0.95, 0.92, 0.5])          # the far one is below the group similarity
+    spread, grouped = dispersion(xy, sim, 0, rule)
+    assert spread == pytest.approx((0 + 0.01 + 0.03) / 3)
+    assert grouped == pytest.approx(3 / 4)           # three within 5 cm of the best
+    sim[3] = 0.95                                    # now the far one counts in the dispersion
+    spread, grouped = dispersion(xy, sim, 0, rule)
+    assert spread == pytest.approx((0 + 0.01 + 0.03 + math.sqrt(2)) / 4)
+
+
+def test_localized_rule_needs_more_than_ten_cycles_of_all_three_conditions():
+    tracker = RuleTracker(LocalizedRule())
+    for _ in range(10):
+        assert not tracker.update(0.95, 0.01, 0.95)
+    assert tracker.update(0.95, 0.01, 0.95)                 # the 11th cycle
+    assert not tracker.update(0.95, 0.03, 0.95)             # dispersion too large resets
+    assert tracker.streak == 0
+    for args in ((0.90, 0.01, 0.95), (0.95, 0.01, 0.89)):   # probability not > 90 %, grouped < 90 %
+        assert not RuleTracker(LocalizedRule()).rule.holds(*args)
+
+
+def test_known_start_tracks_the_robot_within_5_cm():
+    robot = SyntheticRobot(PLAN.segments_m, LAYOUT, WAYPOINTS, [1.15, 0.2, math.pi / 2], seed=2)
+    mcl = make_filter(300, 11)
+    mcl.init_known(1.15, 0.2, math.pi / 2, 0.02, math.radians(2))
+    errors, localized = drive(mcl, robot, 900)
+    assert np.median(errors) < 0.03
+    assert np.percentile(errors, 99) < 0.05
+    assert localized.any()
+
+
+def test_kidnapped_robot_is_relocalized():
+    robot = SyntheticRobot(PLAN.segments_m, LAYOUT, WAYPOINTS, [1.15, 0.2, math.pi / 2], seed=3)
+    mcl = make_filter(500, 12)
+    mcl.init_known(1.15, 0.2, math.pi / 2, 0.02, math.radians(2))
+
+    def kidnap(k, r):
+        if k == 150:                                      # carried into room1, facing east
+            r.pose = np.array([0.45, 1.95, 0.0])
+            r.waypoints_m = np.array([[0.75, 2.15], [0.3, 2.2], [0.3, 1.7], [0.75, 1.7]])
+            r.target = 0
+
+    errors, localized = drive(mcl, robot, 1100, kidnap)
+    assert errors[140] < 0.05 and errors[150:160].max() > 0.5   # was right, then wrong after the kidnap
+    assert np.median(errors[-100:]) < 0.05                # found again
+
+
+@pytest.mark.parametrize("seed", [4])
+def test_distance_filter_lowers_the_error_with_an_unmapped_obstacle(seed):
+    box = np.array([[1.05, 0.7], [1.25, 0.7], [1.25, 0.78], [1.05, 0.78]])   # in corridor_c, not on the map
+    world = np.vstack([PLAN.segments_m, np.hstack([box, np.roll(box, -1, axis=0)])])
+    waypoints = np.array([[1.3, 0.2], [1.3, 1.3], [1.3, 0.2]])
+    results = {}
+    for use_filter in (True, False):
+        robot = SyntheticRobot(world, LAYOUT, waypoints, [1.3, 0.2, math.pi / 2], seed=seed)
+        mcl = make_filter(300, 20 + seed, distance_filter=use_filter)
+        mcl.init_known(1.3, 0.2, math.pi / 2, 0.02, math.radians(2), probability=0.99)
+        errors, _ = drive(mcl, robot, 500)
+        results[use_filter] = errors.mean()
+    assert results[True] < results[False]
