@@ -43,7 +43,8 @@ def _pose(value: Any) -> tuple[float, float, float] | None:
 class RerunLogger:
     """Logs a run tick by tick to a Rerun recording stream (a file sink or a live viewer).
 
-    Known entries: world/truth {"pose": [x, y, theta]}, world/ranges {"ranges_m": (n,)} (rays drawn
+    Static: the world's mesh at time 0 (from [world]), the control system's walls and regions (from
+    [maps]). Known entries: world/truth {"pose": [x, y, theta]}, world/ranges {"ranges_m": (n,)} (rays drawn
     from the scenario's [sensors] when there is one reading per sensor), world/mesh {"vertices_m":
     (v, 3), "triangles": (t, 3)}, localizer/estimate {x_m, y_m, theta_rad, probability, dispersion_m},
     localizer/particles (n, 4) [x, y, theta, p]; any entry with "path_m" or "waypoints_m" (k, 2) is
@@ -57,6 +58,7 @@ class RerunLogger:
         self.truth: tuple[float, float, float] | None = None
         self.states: dict[str, str] = {}
         self.sensors = ()
+        self.footprint: np.ndarray | None = None
         self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         if scenario is not None:
             self._static(scenario)
@@ -78,11 +80,26 @@ class RerunLogger:
                     labels = [str(r.id) for r in maps.regions.regions]
                     self.rec.log("world/map/regions", rr.LineStrips3D(outlines, colors=[[90, 160, 90]], labels=labels),
                                  static=True)
+        if scenario.section("world"):
+            try:
+                from scenarios.robot import robot_config
+                from world.config import parse_world
+                from world.participant import build_environment
+
+                config = parse_world(str(scenario.path), scenario.section("world"), scenario.directory)
+                mesh = build_environment(config, robot_config(scenario))[0].mesh()
+            except (ScenarioError, ImportError, OSError) as exc:
+                self.notes.append(f"world mesh not shown: {exc}")
+            else:
+                self.rec.log("world/mesh", rr.Mesh3D(vertex_positions=np.asarray(mesh.vertices, dtype=np.float32),
+                                                     triangle_indices=np.asarray(mesh.faces, dtype=np.uint32),
+                                                     albedo_factor=[150, 150, 170, 120]), static=True)
         if scenario.section("robot") or scenario.section("sensors"):
             try:
                 from scenarios.robot import robot_config
 
-                self.sensors = robot_config(scenario).sensors
+                robot = robot_config(scenario)
+                self.sensors, self.footprint = robot.sensors, np.asarray(robot.footprint(), dtype=np.float64)
             except (ScenarioError, ImportError) as exc:
                 self.notes.append(f"sensor rays not shown: {exc}")
 
@@ -104,6 +121,12 @@ class RerunLogger:
     def _entry(self, key: str, value: Any) -> None:
         if key == "world/truth" and self.truth is not None:
             self._robot("world/robot/truth", self.truth, [40, 200, 40])
+            if self.footprint is not None:
+                x, y, theta = self.truth
+                c, s = math.cos(theta), math.sin(theta)
+                corners = np.vstack([self.footprint, self.footprint[:1]])
+                xy = np.stack([x + c * corners[:, 0] - s * corners[:, 1], y + s * corners[:, 0] + c * corners[:, 1]], 1)
+                self.rec.log("world/robot/footprint", rr.LineStrips3D([_xyz(xy, Z_ROBOT_M)], colors=[[40, 200, 40]]))
         elif key == "world/mesh" and isinstance(value, Mapping) and "vertices_m" in value:
             self.rec.log("world/mesh", rr.Mesh3D(vertex_positions=np.asarray(value["vertices_m"], dtype=np.float32),
                                                  triangle_indices=np.asarray(value["triangles"], dtype=np.uint32)),

@@ -4,6 +4,7 @@
 """
 from __future__ import annotations
 
+import importlib.util
 import shutil
 import subprocess
 import sys
@@ -31,18 +32,23 @@ impl = "bus.participant:Participant"
 [roles.localizer]
 impl = "bus.participant:Participant"
 
+[world]
+plan = "plan.dxf"
+wall_height_m = 0.33
+wall_thickness_m = 0.02
+
 [maps]
 plan = "plan.dxf"
 regions = "regions.dxf"
 
 [robot]
 kind = "differential"
-length_m = 0.5
-width_m = 0.4
-height_m = 0.3
-wheel_radius_m = 0.05
-axle_m = 0.35
-start_pose = [1.0, 1.0, 0.0]
+length_m = 0.08
+width_m = 0.06
+height_m = 0.06
+wheel_radius_m = 0.01
+axle_m = 0.05
+start_pose = [1.15, 0.68, 1.5707963267948966]
 
 [sensors]
 ring = 16
@@ -78,7 +84,9 @@ def test_rrd_is_written_beside_the_recording_and_verifies(rrd):
 def test_rrd_holds_maps_poses_particles_rays_and_metrics(rrd):
     printed = run_rerun("rrd", "print", str(rrd))
     assert printed.returncode == 0, printed.stderr
-    for path in ("/world/map/walls", "/world/map/regions", "/world/robot/truth", "/world/robot/estimate",
+    if importlib.util.find_spec("world.participant") is not None:
+        assert "/world/mesh" in printed.stdout
+    for path in ("/world/robot/footprint", "/world/map/walls", "/world/map/regions", "/world/robot/truth", "/world/robot/estimate",
                  "/world/localizer/particles", "/world/rays/world/ranges", "/metrics/error_m",
                  "/metrics/probability", "/metrics/dispersion_m", "/status/events/fault"):
         assert path in printed.stdout, path
