@@ -1,11 +1,12 @@
-"""Float64 log, exp, atan2 and angle wrapping with the same bits on every CPU, for step code.
+"""Float64 log, exp, sin, cos, atan2 and angle wrapping with the same bits on every CPU, for step code.
 
-numpy picks SIMD kernels for `np.exp`, `np.log` and `np.arctan2` at run time, so their last bits
-depend on the CPU (DESIGN §6). These functions use only operations whose results IEEE 754 fixes
-exactly: `+ - * /`, `sqrt`, `floor`, `fmod`, comparisons, selection and integer bit manipulation of
-the float64 representation. The algorithms are those of fdlibm (Sun Microsystems, 1993:
-`e_exp.c`, `e_log.c`, `e_atan2.c`, `s_atan.c`), all below 1 ulp of the exact result, vectorised
-with both sides of every branch computed and selected by `np.where`.
+numpy picks SIMD kernels for `np.exp`, `np.log` and `np.arctan2` at run time, and glibc picks FMA or
+non-FMA variants of `sin`, `cos`, `atan2` (called by float64 `np.sin`, `np.cos` and `math.*`), so
+their last bits depend on the CPU (DESIGN §6). These functions use only operations whose results
+IEEE 754 fixes exactly: `+ - * /`, `sqrt`, `floor`, `fmod`, comparisons, selection and integer bit manipulation of
+the float64 representation. The algorithms are those of fdlibm (Sun Microsystems, 1993: `e_exp.c`,
+`e_log.c`, `e_rem_pio2.c`, `k_sin.c`, `k_cos.c`, `e_atan2.c`, `s_atan.c`), below 1 ulp of the exact
+result, vectorised with both sides of every branch computed and selected by `np.where`.
 
 Every function accepts numpy arrays (any shape, returned as float64 arrays of the broadcast shape)
 or scalars (returned as Python floats).
@@ -52,6 +53,21 @@ _AT = (3.33333333333329318027e-01, -1.99999999998764832476e-01, 1.42857142725034
        -1.11111104054623557880e-01, 9.09088713343650656196e-02, -7.69187620504482999495e-02,
        6.66107313738753120669e-02, -5.83357013379057348645e-02, 4.97687799461593236017e-02,
        -3.65315727442169155270e-02, 1.62858201153657823623e-02)
+
+# sin, cos (fdlibm e_rem_pio2.c, k_sin.c, k_cos.c): pi/2 in three 33-bit heads with tails
+_INV_PIO2 = 6.36619772367581382433e-01
+_PIO2_1 = 1.57079632673412561417e00
+_PIO2_1T = 6.07710050650619224932e-11
+_PIO2_2 = 6.07710050630396597660e-11
+_PIO2_2T = 2.02226624879595063154e-21
+_PIO2_3 = 2.02226624871116645580e-21
+_PIO2_3T = 8.47842766036889956997e-32
+_PI_O_4_BOUND = 0x3FE921FB  # high word of pi/4
+_MEDIUM_BOUND = 0x413921FB  # high word of 2**20 * pi/2: n * _PIO2_1 stays exact below it
+_S = (-1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04,
+      2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10)
+_C = (4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05,
+      -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11)
 
 # atan2 (fdlibm e_atan2.c)
 _PI = 3.1415926535897931160e00
@@ -228,6 +244,91 @@ def atan2(y: Any, x: Any) -> np.ndarray | float:
         out = np.where(y_zero, np.where(x_neg, np.where(y_neg, -_PI, _PI), ya), out)
         out = np.where(nan, _NAN, out)
     return _result(out, y_scalar and x_scalar)
+
+
+def _high_word(x: np.ndarray) -> np.ndarray:
+    """Bits 63..32 of each float64 without the sign: int64."""
+    return (x.view(np.int64) >> 32) & 0x7FFFFFFF
+
+
+def _rem_pio2(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """x -> (n, y0, y1) with x = n * pi/2 + y0 + y1, |y0 + y1| <= pi/4 (fdlibm's medium path,
+    valid while the high word of |x| is below _MEDIUM_BOUND; all three refinements are computed
+    and the one fdlibm would stop at is selected)."""
+    fn = np.rint(x * _INV_PIO2)
+    j = _high_word(x) >> 20
+    r1 = x - fn * _PIO2_1
+    w1 = fn * _PIO2_1T
+    y1_0 = r1 - w1
+    w2 = fn * _PIO2_2
+    r2 = r1 - w2
+    w2 = fn * _PIO2_2T - ((r1 - r2) - w2)
+    y2_0 = r2 - w2
+    w3 = fn * _PIO2_3
+    r3 = r2 - w3
+    w3 = fn * _PIO2_3T - ((r2 - r3) - w3)
+    y3_0 = r3 - w3
+    second = (j - (_high_word(y1_0) >> 20)) > 16
+    third = second & ((j - (_high_word(y2_0) >> 20)) > 49)
+    r = np.where(third, r3, np.where(second, r2, r1))
+    w = np.where(third, w3, np.where(second, w2, w1))
+    y0 = np.where(third, y3_0, np.where(second, y2_0, y1_0))
+    return fn.astype(np.int64), y0, (r - y0) - w
+
+
+def _kernel_sin(x: np.ndarray, y: np.ndarray, tail: np.ndarray) -> np.ndarray:
+    """sin(x + y) for |x + y| <= pi/4; where `tail` is False, y is taken as 0 (fdlibm's iy == 0)."""
+    z = x * x
+    w = z * z
+    r = _S[1] + z * (_S[2] + z * _S[3]) + z * w * (_S[4] + z * _S[5])
+    v = z * x
+    return np.where(tail, x - ((z * (0.5 * y - v * r) - y) - v * _S[0]), x + v * (_S[0] + z * r))
+
+
+def _kernel_cos(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """cos(x + y) for |x + y| <= pi/4."""
+    z = x * x
+    w = z * z
+    r = z * (_C[0] + z * (_C[1] + z * _C[2])) + w * w * (_C[3] + z * (_C[4] + z * _C[5]))
+    hz = 0.5 * z
+    w = 1.0 - hz
+    return w + (((1.0 - w) - hz) + (z * r - x * y))
+
+
+def _sin_cos(x: Any, want_sin: bool) -> np.ndarray | float:
+    a, scalar = _as_float64(x)
+    with np.errstate(all="ignore"):
+        finite = np.isfinite(a)
+        xs = np.where(finite, a, 0.0)
+        xs = np.where(_high_word(xs) < _MEDIUM_BOUND, xs, np.fmod(xs, _TWO_PI))
+        small = _high_word(xs) <= _PI_O_4_BOUND
+        n, y0, y1 = _rem_pio2(xs)
+        n = np.where(small, 0, n) & 3
+        y0 = np.where(small, xs, y0)
+        y1 = np.where(small, 0.0, y1)
+        sin_part = _kernel_sin(y0, y1, ~small)
+        cos_part = _kernel_cos(y0, y1)
+        if want_sin:
+            out = np.choose(n, [sin_part, cos_part, -sin_part, -cos_part])
+            out = np.where(np.abs(xs) < 2.0**-26, xs, out)  # sin(x) = x, keeps the sign of zero
+        else:
+            out = np.choose(n, [cos_part, -sin_part, -cos_part, sin_part])
+        out = np.where(finite, out, _NAN)
+    return _result(out, scalar)
+
+
+def sin(x: Any) -> np.ndarray | float:
+    """sin(x), elementwise, below 1 ulp for |x| < 2**20 * pi/2 (1.6e6 rad); inf, nan -> nan.
+
+    Larger arguments are first reduced exactly by the float64 2*pi with `fmod`, which moves the
+    angle by about |x| * 4e-17 rad (below a quarter of the argument's own ulp).
+    """
+    return _sin_cos(x, True)
+
+
+def cos(x: Any) -> np.ndarray | float:
+    """cos(x), elementwise, with the accuracy of `sin`; inf, nan -> nan."""
+    return _sin_cos(x, False)
 
 
 def wrap_angle(angle_rad: Any) -> np.ndarray | float:

@@ -90,6 +90,34 @@ def test_atan2_is_within_2_ulp_of_libm_in_every_quadrant():
     assert err.max() <= MAX_ULP, f"atan2({y[err.argmax()]!r}, {x[err.argmax()]!r}): {err.max()} ulp"
 
 
+@pytest.mark.parametrize(("fn", "ref"), [(detmath.sin, math.sin), (detmath.cos, math.cos)])
+def test_sin_and_cos_are_within_2_ulp_of_libm(fn, ref):
+    x = np.concatenate([
+        draws(30, 100_000, -4.0, 4.0),
+        draws(31, 100_000, -1e3, 1e3),
+        draws(32, 50_000, -1.64e6, 1.64e6),  # the whole fdlibm medium range, 2**20 * pi/2
+        draws(33, 10_000, -1e-7, 1e-7),
+        np.arange(-100_000, 100_000) * (math.pi / 2),  # next to the multiples of pi/2
+        np.arange(-1000, 1000) * math.pi,
+    ])
+    expected = np.array([ref(v) for v in x.tolist()])
+    err = ulp_error(fn(x), expected)
+    assert err.max() <= MAX_ULP, f"{fn.__name__}({x[err.argmax()]!r}): {err.max()} ulp"
+
+
+def test_sin_and_cos_special_values():
+    assert same_float(detmath.sin(-0.0), -0.0) and same_float(detmath.sin(0.0), 0.0)
+    assert detmath.cos(-0.0) == 1.0 and detmath.sin(5e-324) == 5e-324
+    for bad in (math.inf, -math.inf, math.nan):
+        assert math.isnan(detmath.sin(bad)) and math.isnan(detmath.cos(bad))
+    huge = np.array([1e7, -1e10, 1e300, -1.7976931348623157e308, 2.0**1000])
+    s, c = detmath.sin(huge), detmath.cos(huge)
+    assert np.all(np.abs(s) <= 1.0) and np.all(np.abs(c) <= 1.0)
+    assert np.all(np.abs(s * s + c * c - 1.0) < 1e-15)
+    # Beyond 2**20 * pi/2 the argument moves by about |x| * 4e-17 rad, under a quarter of its ulp.
+    assert abs(detmath.sin(1e10) - math.sin(1e10)) < 1e10 * 5e-17
+
+
 def test_atan2_special_values_match_c99():
     """Zeros of both signs, the axes and infinities give libm's exact result; other pairs within 2 ulp."""
     for y, x in itertools.product(SPECIALS, SPECIALS):
@@ -129,6 +157,8 @@ def test_special_values_raise_no_warnings():
         detmath.log(values)
         detmath.atan2(values[:, None], values[None, :])
         detmath.wrap_angle(values)
+        detmath.sin(values)
+        detmath.cos(values)
 
 
 def test_wrap_angle_matches_the_exact_reduction():
@@ -159,10 +189,12 @@ def test_wrap_angle_range_and_boundaries():
 
 def test_scalars_give_floats_and_arrays_keep_their_shape():
     for fn, args in ((detmath.exp, (0.5,)), (detmath.log, (0.5,)), (detmath.atan2, (0.5, -1.0)),
+                     (detmath.sin, (0.5,)), (detmath.cos, (0.5,)),
                      (detmath.wrap_angle, (4.0,)), (detmath.log, (2,)), (detmath.exp, (np.float64(1.0),))):
         assert type(fn(*args)) is float
     grid = np.linspace(0.1, 4.0, 12).reshape(3, 4)
-    for out in (detmath.exp(grid), detmath.log(grid), detmath.atan2(grid, grid[0]), detmath.wrap_angle(grid)):
+    for out in (detmath.exp(grid), detmath.log(grid), detmath.atan2(grid, grid[0]), detmath.wrap_angle(grid),
+                detmath.sin(grid), detmath.cos(grid)):
         assert out.shape == (3, 4) and out.dtype == np.float64
     assert detmath.log([1.0, math.e]).shape == (2,)
     column = detmath.atan2(np.ones((3, 1)), np.ones(4))
@@ -194,6 +226,7 @@ rng = R250(7)
 out = {
     "detmath.exp": h(detmath.exp(e)), "detmath.log": h(detmath.log(p)),
     "detmath.atan2": h(detmath.atan2(y, x)), "detmath.wrap_angle": h(detmath.wrap_angle(1e3 * y)),
+    "detmath.sin": h(detmath.sin(1e3 * y)), "detmath.cos": h(detmath.cos(1e3 * y)),
     "R250.normal_array": h(rng.normal_array(200_001)), "R250.uniform_array": h(rng.uniform_array(1000)),
     "R250.normal": h([rng.normal(0.5, 2.0) for _ in range(1001)]),
 }
@@ -226,7 +259,8 @@ def test_bits_do_not_depend_on_cpu_dispatch(capsys):
 
     Observed on the Xeon (AVX-512) this was written on: without AVX-512, np.exp and np.log change;
     with glibc's FMA/AVX2 variants off, np.cos, np.sin and np.arctan2 change (about 0.06 % of float64
-    cos/sin values differ by 1 ulp), so float64 np.sin/np.cos are not CPU-independent either.
+    cos/sin values differ by 1 ulp), so float64 np.sin/np.cos are not CPU-independent either;
+    detmath.sin/cos are.
     """
     in_process = probe({})
     results = {name: probe(env) for name, env in SETTINGS.items()}
