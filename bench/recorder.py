@@ -47,12 +47,12 @@ def writer_speed(ticks: int, particles: int, rays: int, repeats: int) -> dict:
             "ticks_per_s": ticks / elapsed, "flush_per_tick_vs_every_100": elapsed / best[100][0]}
 
 
-def run_slowdown(scenario_name: str, repeats: int) -> dict:
+def run_slowdown(scenario_name: str, repeats: int, ticks: int | None) -> dict:
     """Wall time of an in-process run with a RunWriter sink against the same run without one (best of)."""
     from bus.inproc import run_scenario
     from scenarios.loader import load_scenario
 
-    scenario = load_scenario(scenario_name)
+    scenario = load_scenario(scenario_name).with_overrides(ticks=ticks)
     plain, idle, recorded, fingerprints = [], [], [], set()
     with tempfile.TemporaryDirectory(prefix="simrob-bench-") as tmp:
         for repeat in range(repeats):
@@ -92,6 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--scenario", default=None,
                         help="scenario for the slow-down of a full run (default: trinity, else counters)")
+    parser.add_argument("--run-ticks", type=int, default=600, help="length of the full run (default 600 ticks)")
     parser.add_argument("--json", action="store_true", help="print a JSON object as the last line")
     args = parser.parse_args(argv)
     result = {"writer": writer_speed(args.ticks, args.particles, args.rays, args.repeats)}
@@ -105,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
         from scenarios.loader import list_scenarios
         name = "trinity" if "trinity" in list_scenarios() else "counters"
     try:
-        result["run"] = run_slowdown(name, args.repeats)
+        result["run"] = run_slowdown(name, args.repeats, args.run_ticks)
     except Exception as exc:  # noqa: BLE001 - the runtime may not run this scenario yet; say why
         result["run"] = {"scenario": name, "error": f"{type(exc).__name__}: {exc}"}
         print(f"run slow-down: not measured ({result['run']['error']})")

@@ -204,7 +204,7 @@ def replay(recording: str | Path, live: list[str] | None = None, until: int | No
         specs = tuple(RoleSpec(spec.name, PLAYBACK_IMPL,
                                MappingProxyType({"recording": str(Path(recording).resolve()), "role": spec.name}))
                       if spec.name in played else spec for spec in scenario.roles)
-        resim = replace(scenario, roles=specs, ticks=last + 1)
+        resim = replace(scenario, roles=specs, ticks=last + 1, seed=reader.metadata["seed"])
         comparer = _Comparer(reader.ticks(), last)
         run = run_scenario(resim, sinks=[comparer], run_id=reader.metadata["run_id"], impl_overrides=overrides)
         comparer.finish()

@@ -209,3 +209,25 @@ def test_the_shipped_counters_replay_with_any_role_live(counters, live):
     replayed = replay(folder, live=None if live is None else [live])
     assert replayed.equal, replayed.first_divergence
     assert replayed.fingerprint == result.fingerprint and replayed.warnings == ()
+
+
+def test_a_recording_with_another_seed_replays_with_that_seed(tmp_path):
+    scenario = load_scenario("counters").with_overrides(seed=99, ticks=80)
+    writer = RunWriter(tmp_path / "run.mcap", scenario, "counters-99", list(scenario.role_names))
+    result = bus_inproc.run_scenario(scenario, sinks=[writer], run_id="counters-99")
+    replayed = replay(tmp_path, live=["alpha", "gamma"])
+    assert replayed.equal and replayed.fingerprint == result.fingerprint and replayed.last_tick == 79
+
+
+def test_trinity_replays_with_the_world_live_against_the_recorded_driver(tmp_path):
+    from scenarios.loader import list_scenarios
+
+    if "trinity" not in list_scenarios():
+        pytest.skip("the trinity scenario is not in this tree")
+    scenario = load_scenario("trinity").with_overrides(ticks=120)
+    writer = RunWriter(tmp_path / "run.mcap", scenario, "trinity-check", list(scenario.role_names))
+    result = bus_inproc.run_scenario(scenario, sinks=[writer], run_id="trinity-check")
+    for live in (["world"], [r for r in scenario.role_names if r != "world"]):
+        replayed = replay(tmp_path, live=live)
+        assert replayed.equal, (live, replayed.first_divergence)
+        assert replayed.fingerprint == result.fingerprint
