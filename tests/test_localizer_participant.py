@@ -1,0 +1,136 @@
+"""The localizer role: its reads exclude the ground truth, bad params are ScenarioErrors, non-finite
+readings are counted drops, and two runs from one seed give the same bytes (also under other CPU features)."""
+import math
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bus.codec import encode_value
+from bus.errors import ScenarioError
+from bus.keys import GROUND_TRUTH_KEYS
+from bus.participant import Context, Entry, Snapshot
+from bus.r250 import R250
+from localizer.participant import Localizer
+from localizer.sensor_model import SensorLayout
+from localizer.synthetic import SyntheticRobot
+from scenarios.loader import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+TRINITY = ROOT / "scenarios" / "trinity"
+
+
+def write_scenario(tmp_path: Path, extra: str = "", particles: int = 200) -> Path:
+    text = textwrap.dedent(f"""
+        [run]
+        name = "loc"
+        seed = 5
+        dt_s = 0.05
+        ticks = 10
+        [roles.localizer]
+        impl = "localizer.participant:Localizer"
+        particles = {particles}
+        {extra}
+        [robot]
+        kind = "ackermann"
+        length_m = 0.08
+        width_m = 0.06
+        wheel_radius_m = 0.01
+        wheelbase_m = 0.06
+        track_m = 0.05
+        center_x_m = 0.03
+        start_pose = [1.15, 0.2, 1.5707963267948966]
+        [sensors]
+        ring = 16
+        ring_radius_m = 0.03
+        preset = "sonar"
+        min_range_m = 0.01
+        max_range_m = 1.0
+        [maps]
+        plan = "{TRINITY / 'plan.dxf'}"
+        regions = "{TRINITY / 'regions.dxf'}"
+        topology = "{TRINITY / 'topology.txt'}"
+    """)
+    path = tmp_path / "scenario.toml"
+    path.write_text(text)
+    return path
+
+
+def run_ticks(scenario, ticks=6, corrupt=False):
+    spec = scenario.role("localizer")
+    loc = Localizer()
+    loc.setup(Context("localizer", scenario, spec.params, R250(99), scenario.dt_s, scenario.seed))
+    from localizer.config import sensor_layout
+    from scenarios.robot import robot_config
+    layout = sensor_layout("", robot_config(scenario))
+    robot = SyntheticRobot(loc.base_plan.segments_m, layout, np.array([[1.15, 1.2]]), [1.15, 0.2, math.pi / 2], seed=1)
+    entries, outputs = {}, []
+    for tick in range(ticks):
+        snap = Snapshot("localizer", tick, frozenset(Localizer.reads), dict(entries))
+        outputs.append(encode_value(loc.step(tick, snap)))
+        encoders, readings = robot.tick()
+        if corrupt and tick == 2:
+            readings = readings.copy()
+            readings[3] = np.nan
+        entries = {"world/encoders": Entry(encoders, tick, tick + 1),
+                   "world/ranges": Entry({"ranges_m": readings}, tick, tick + 1)}
+    return loc, outputs
+
+
+def test_reads_exclude_ground_truth():
+    assert not set(Localizer.reads) & GROUND_TRUTH_KEYS
+    assert Localizer.role == "localizer" and Localizer.period == 1
+
+
+def test_bad_params_are_scenario_errors(tmp_path):
+    with pytest.raises(ScenarioError, match="particles"):
+        load_scenario(write_scenario(tmp_path, particles=0))
+    for extra, field in (('init = "everywhere"', "init"),
+                         ('relocalize_below = 77', "relocalize_below"), ('init = "region"\ninit_region = 99', "init_region"),
+                         ('thresholds = 1', "thresholds")):
+        with pytest.raises(ScenarioError, match=field):
+            load_scenario(write_scenario(tmp_path, extra))
+
+
+def test_entries_and_nonfinite_readings_are_counted(tmp_path):
+    scenario = load_scenario(write_scenario(tmp_path, 'init = "known"'))
+    loc, outputs = run_ticks(scenario, corrupt=True)
+    from bus.codec import decode_value
+    last = decode_value(outputs[-1])
+    est = last["estimate"]
+    assert set(est) == {"x_m", "y_m", "theta_rad", "probability", "dispersion_m", "grouped", "localized",
+                        "cycles_localized"}
+    assert all(math.isfinite(est[k]) for k in ("x_m", "y_m", "theta_rad", "probability", "dispersion_m"))
+    assert math.hypot(est["x_m"] - 1.15, est["y_m"] - 0.2) < 0.1
+    assert last["particles"].shape == (200, 4) and last["filtered"]["points"].shape[1] == 2
+    assert last["dropped"] == 1
+
+
+def test_two_runs_give_identical_bytes(tmp_path):
+    scenario = load_scenario(write_scenario(tmp_path))
+    _, a = run_ticks(scenario)
+    _, b = run_ticks(scenario)
+    assert a == b
+
+
+def test_same_bytes_with_other_cpu_features(tmp_path):
+    path = write_scenario(tmp_path)
+    code = textwrap.dedent(f"""
+        import hashlib, sys
+        sys.path.insert(0, {str(ROOT / 'tests')!r})
+        from test_localizer_participant import run_ticks
+        from scenarios.loader import load_scenario
+        _, out = run_ticks(load_scenario({str(path)!r}))
+        print(hashlib.sha256(b"".join(out)).hexdigest())
+    """)
+    digests = []
+    for features in ("", "AVX512_ICL AVX512_SPR X86_V4"):
+        env = dict(os.environ, NPY_DISABLE_CPU_FEATURES=features)
+        done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, cwd=ROOT)
+        assert done.returncode == 0, done.stderr
+        digests.append(done.stdout.strip())
+    assert digests[0] == digests[1]
