@@ -1,8 +1,9 @@
 """R250 (Kirkpatrick & Stoll 1981) random streams: uint32 words, uniforms, normals, integers, checkpoints.
 
 The generator
-    32-bit words, ``x[k] = x[k-103] XOR x[k-250]``; the state is the last 250 words. Bulk draws
-    compute up to 103 new words per numpy XOR (each of them depends only on words already known).
+    32-bit words, ``x[k] = x[k-103] XOR x[k-250]``, period 2**250 - 1 per bit column; the state is
+    the last 250 words (plus the spare normal, below). Bulk draws compute up to 103 new words per
+    numpy XOR (each of them depends only on words already known).
 
 Seeding (``R250(seed)``, ``0 <= seed < 2**64``)
     1. One splitmix64 step maps the seed to a 64-bit value ``z``; the Park–Miller minimal standard
@@ -15,7 +16,7 @@ Seeding (``R250(seed)``, ``0 <= seed < 2**64``)
        ``i = 0..31``, ``word[7*i + 3] = (word[7*i + 3] & (0xFFFFFFFF >> i)) | (0x80000000 >> i)``.
     4. The first 1,000 words of the recurrence (four turns of the ring) are discarded.
 
-Derived draws (each consumes a fixed number of words, so bulk and scalar calls agree)
+Derived draws (each defined by the words it consumes, so bulk and scalar calls agree)
     * ``uniform()``: 53-bit float in [0, 1) from two words a, b:
       ``((a >> 5) * 2**26 + (b >> 6)) / 2**53``.
     * ``normal()``: Marsaglia's polar method. A candidate takes two uniforms (four words),
@@ -26,7 +27,12 @@ Derived draws (each consumes a fixed number of words, so bulk and scalar calls a
       z0 and z1 keeps z1 as the *spare*, which the next normal draw (scalar or bulk) returns first
       and which `state()` carries. ``normal(mean, std)`` returns ``mean + std * z``.
     * ``integers(n, high)``: one word per candidate, rejection of words at or above the largest
-      multiple of ``high`` below 2**32, then ``word % high``.
+      multiple of ``high`` not above 2**32, then ``word % high``.
+
+Streams
+    ``stream_for(run_seed, role)`` seeds a role's generator with the first 8 bytes (big-endian) of
+    SHA-256(``b"simrob.r250\0" + decimal run seed + b"\0" + UTF-8 role name``): the same stream on
+    every host and in every process.
 """
 from __future__ import annotations
 
@@ -43,7 +49,6 @@ LAG = 103
 WARMUP_WORDS = 1000
 STATE_FORMAT = "r250/1"
 
-_SHORT = RING - LAG  # 147: x[k-103] sits 147 places after x[k-250] in the ring
 _CHUNK = 1024  # words generated ahead for scalar draws
 _LCG_A = 16807
 _LCG_M = 2**31 - 1
