@@ -3,8 +3,8 @@
 numpy picks SIMD kernels for `np.exp`, `np.log` and `np.arctan2` at run time, and glibc picks FMA or
 non-FMA variants of `sin`, `cos`, `atan2` (called by float64 `np.sin`, `np.cos` and `math.*`), so
 their last bits depend on the CPU (DESIGN §6). These functions use only operations whose results
-IEEE 754 fixes exactly: `+ - * /`, `sqrt`, `floor`, `fmod`, comparisons, selection and integer bit manipulation of
-the float64 representation. The algorithms are those of fdlibm (Sun Microsystems, 1993: `e_exp.c`,
+IEEE 754 fixes exactly: `+ - * /`, `sqrt`, `floor`, `rint`, `fmod`, comparisons, selection and
+integer bit manipulation of the float64 representation. The algorithms are those of fdlibm (Sun Microsystems, 1993: `e_exp.c`,
 `e_log.c`, `e_rem_pio2.c`, `k_sin.c`, `k_cos.c`, `e_atan2.c`, `s_atan.c`), below 1 ulp of the exact
 result, vectorised with both sides of every branch computed and selected by `np.where`.
 
