@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 import shapely
+from shapely.geometry import Point
 import trimesh
 from shapely.geometry.base import BaseGeometry
 from trimesh.ray.ray_pyembree import RayMeshIntersector
@@ -14,7 +15,9 @@ DISTANCE_DECIMALS = 9
 
 
 class Environment:
-    """Named solids placed at poses (x_m, y_m, theta_rad), in insertion order.
+    """Named solids placed at poses (x_m, y_m, theta_rad), in insertion order, and named vertical
+    cylinders (the moving obstacles) that are cast against analytically, so moving them costs no
+    rebuild.
 
     The combined triangle mesh and the Embree scene are rebuilt lazily after any change; a ray cast
     takes every ray of a tick in one call. Embree (float32, ISA picked at run time) only chooses the
@@ -26,31 +29,45 @@ class Environment:
         self._solids: dict[str, Solid] = {}
         self._poses: dict[str, tuple[float, float, float]] = {}
         self._placed: dict[str, tuple[np.ndarray, BaseGeometry]] = {}
+        self._cylinders: dict[str, tuple[float, float]] = {}     # name -> (radius_m, height_m)
         self._dirty = True
 
     # editing -----------------------------------------------------------------------------------
     def __contains__(self, name: str) -> bool:
-        return name in self._solids
+        return name in self._poses
 
     @property
     def names(self) -> tuple[str, ...]:
-        return tuple(self._solids)
+        """Solids then cylinders, each in insertion order."""
+        return tuple(self._solids) + tuple(self._cylinders)
 
     def pose(self, name: str) -> tuple[float, float, float]:
         return self._poses[name]
 
     def add(self, name: str, solid: Solid, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
-        if name in self._solids:
+        if name in self:
             raise KeyError(f"object {name!r} already exists")
         self._solids[name] = solid
         self.move(name, pose)
 
+    def add_cylinder(self, name: str, radius_m: float, height_m: float, pose: tuple[float, float, float]) -> None:
+        """A vertical cylinder standing on z = 0 at pose (its heading is kept for the truth only)."""
+        if name in self:
+            raise KeyError(f"object {name!r} already exists")
+        self._cylinders[name] = (float(radius_m), float(height_m))
+        self.move(name, pose)
+
     def remove(self, name: str) -> None:
-        del self._solids[name], self._poses[name], self._placed[name]
+        del self._poses[name]
+        if self._cylinders.pop(name, None) is None:
+            del self._solids[name], self._placed[name]
         self._dirty = True
 
     def move(self, name: str, pose: tuple[float, float, float]) -> None:
         pose = (float(pose[0]), float(pose[1]), float(pose[2]))
+        if name in self._cylinders:
+            self._poses[name] = pose
+            return
         if self._poses.get(name) == pose and name in self._placed:
             return
         self._poses[name] = pose
@@ -124,10 +141,15 @@ class Environment:
             good = t >= 0
             distance[hit[good]] = t[good]
             owner[hit[good]] = self._owners[t_ids[good]]
+        for k, (name, (radius, height)) in enumerate(self._cylinders.items()):
+            t = _cylinder_hits(origins, directions, self._poses[name], radius, height)
+            closer = t < distance
+            distance[closer] = t[closer]
+            owner[closer] = len(self._solids) + k
         return distance, owner
 
     def owner_name(self, index: int) -> str:
-        return self._names[index]
+        return self.names[index]
 
     def collision(self, footprint: BaseGeometry, ignore: frozenset[str] = frozenset()) -> str | None:
         """The first object (insertion order) whose outline intersects the footprint, or None."""
@@ -136,4 +158,25 @@ class Environment:
         for i in sorted(int(k) for k in self._tree.query(footprint, predicate="intersects")):
             if self._names[i] not in ignore:
                 return self._names[i]
+        for name, (radius, _) in self._cylinders.items():
+            x, y, _ = self._poses[name]
+            if name not in ignore and footprint.distance(Point(x, y)) <= radius:
+                return name
         return None
+
+
+def _cylinder_hits(o: np.ndarray, d: np.ndarray, pose: tuple[float, float, float], radius_m: float,
+                   height_m: float) -> np.ndarray:
+    """Distances (n,) m along rays o + t d (n, 3) to a vertical cylinder's side at pose (inf = miss);
+    a ray starting inside reads 0."""
+    px, py = o[:, 0] - pose[0], o[:, 1] - pose[1]
+    a = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
+    b = px * d[:, 0] + py * d[:, 1]
+    c = px * px + py * py - radius_m * radius_m
+    disc = b * b - a * c
+    ok = (disc >= 0) & (a > 0)
+    root = np.sqrt(np.where(ok, disc, 0.0))
+    t = np.where(c <= 0, 0.0, (-b - root) / np.where(a > 0, a, 1.0))
+    z = o[:, 2] + t * d[:, 2]
+    hit = ok & (t >= 0) & (z >= 0) & (z <= height_m)
+    return np.where(hit, np.round(t, DISTANCE_DECIMALS), np.inf)

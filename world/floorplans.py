@@ -105,11 +105,11 @@ def trinity() -> Floorplan:
 
 def trinity_dynamic_walls(level: int) -> tuple[Segment, ...]:
     """The world's walls for the dynamic levels (thesis Fig. 7.7): level 1 removes two walls (room1's
-    south wall and room3's north wall); level 2 also puts them elsewhere (across room2 and room4)."""
+    south wall and room3's north wall); level 2 also puts two walls elsewhere (in room2 and room4, clear of the scripted tour)."""
     removed = {((0.0, 1.46), (0.92, 1.46)), ((1.84, 1.26), (2.48, 1.26))}
     walls = tuple(w for w in trinity().walls if w not in removed)
     if level >= 2:
-        walls += (((1.90, 2.48), (1.90, 2.02)), ((0.30, 0.0), (0.30, 0.55)))
+        walls += (((2.30, 2.48), (2.30, 2.10)), ((0.15, 0.0), (0.15, 0.60)))
     return walls
 
 

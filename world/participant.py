@@ -38,8 +38,8 @@ steering (or both wheel speeds) get a relative Gaussian actuator error (std actu
   so for them the pose is a displacement; movers cannot be moved (they follow their path);
 * `{"action": "teleport_robot", "pose": [x, y, theta]}` — also clears the contact state.
 
-Random numbers per tick, in this order, all from the role's R250 stream: 2 actuator normals, one
-uniform per ray, one normal per range sensor, 2 encoder normals.
+Random numbers per tick, all from the role's R250 stream: one normal_array call of 4 + n_sensors
+values (2 actuator, n_sensors range errors, 2 encoder), then one uniform per ray.
 """
 from __future__ import annotations
 
@@ -91,7 +91,7 @@ def build_environment(config: WorldConfig, robot: RobotConfig) -> tuple[Environm
     movers = {}
     for spec in config.movers:
         path = MoverPath(spec)
-        env.add(spec.name, shapes.cylinder(spec.radius_m, spec.height_m), path.pose(0.0))
+        env.add_cylinder(spec.name, spec.radius_m, spec.height_m, path.pose(0.0))
         movers[spec.name] = path
     return env, movers
 
@@ -160,7 +160,7 @@ class World(Participant):
         self.static_objects = {o.name for o in self.config.objects}
         self.pose = self.robot.start_pose
         self.actuator = (0.0, 0.0)         # (speed_mps, steer_rad) or (left_mps, right_mps)
-        self.command_tick = -1
+        self.command_tick: int | None = None   # the tick of the last command applied
         self.contact = ""
         self.count = 0
         self.dropped = 0
@@ -177,7 +177,7 @@ class World(Participant):
             self._apply_edit(edit)
         self.pose = tuple(float(v) for v in state["pose"])
         self.actuator = tuple(float(v) for v in state["actuator"])
-        self.command_tick = int(state["command_tick"])
+        self.command_tick = None if state["command_tick"] is None else int(state["command_tick"])
         self.contact = str(state["contact"])
         self.count = int(state["count"])
         self.dropped = int(state["dropped"])
@@ -281,7 +281,8 @@ class World(Participant):
         for name, path in self.movers.items():
             self.env.move(name, path.pose(end_s))
 
-        noise = rng.normal_array(2, 0.0, 1.0)
+        ns = self.sensors.n_sensors
+        noise = rng.normal_array(4 + ns, 0.0, 1.0)
         a = self.actuator[0] * (1.0 + r.actuator_error_rel * float(noise[0]))
         b = self.actuator[1] * (1.0 + r.actuator_error_rel * float(noise[1]))
         v, w = self._rates(a, b)
@@ -292,12 +293,12 @@ class World(Participant):
             events.append({"tick": tick, "object": blocker})
         self.contact = blocker or ""
 
-        uniforms = rng.uniform_array(self.sensors.n_rays)
+        uniforms = rng.uniform_array(self.sensors.n_rays)  # after the normals: fixed stream layout
         origins, directions = self.sensors.rays(self.pose, uniforms)
         distances, _ = self.env.cast(origins, directions)
-        ranges = self.sensors.readings(distances, rng.normal_array(self.sensors.n_sensors, 0.0, 1.0))
+        ranges = self.sensors.readings(distances, noise[2:2 + ns])
 
-        enc = rng.normal_array(2, 0.0, 1.0)
+        enc = noise[2 + ns:]
         if r.kind == "ackermann":
             encoders = {"speed_mps": a * fraction * (1.0 + r.encoder_error_rel * float(enc[0])),
                         "steer_rad": b * (1.0 + r.steer_encoder_error_rel * float(enc[1]))}
