@@ -14,12 +14,12 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
-from mcap.writer import CompressionType, IndexType, Writer
 
 from bus.codec import encode_value
 from bus.errors import ScenarioError
 from bus.keys import split_key
 from recorder.errors import RecordingError
+from recorder.mcap_stream import McapStream
 from recorder.layout import (ENCODING, EVENT_TOPICS, FINGERPRINT_TOPIC, FIXED_TOPICS, FORMAT, GRANT_TOPIC,
                              LIBRARY, PROFILE, RUN_METADATA, SEGMENT_METADATA, SIDECAR, SUMMARY_METADATA,
                              segment_path, segment_paths)
@@ -28,11 +28,6 @@ from scenarios.model import Scenario
 
 #: Packages whose versions go into the metadata (fixed for a pinned environment).
 VERSIONED_PACKAGES = ("simrob", "numpy", "msgpack", "eclipse-zenoh", "trimesh", "mcap", "rerun-sdk")
-#: Chunks close at every flush (one per tick); this bound only splits a tick larger than it.
-CHUNK_SIZE_BYTES = 4 * 1024 * 1024
-#: Fixed so that equal calls give equal bytes. Uncompressed: blackboard payloads are mostly float64
-#: arrays that zstd shrank by ~8% at ~1.5x the write time, and the bytes then depend on no codec's version.
-COMPRESSION = CompressionType.NONE
 _MEDIA_TYPES = {".toml": "application/toml", ".dxf": "image/vnd.dxf", ".obj": "model/obj", ".stl": "model/stl",
                 ".json": "application/json", ".yaml": "application/yaml", ".yml": "application/yaml",
                 ".png": "image/png", ".pgm": "image/x-portable-graymap", ".txt": "text/plain",
@@ -132,15 +127,12 @@ class RunWriter:
         }
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._stream = open(self.path, "wb")
-        self._mcap = Writer(self._stream, chunk_size=CHUNK_SIZE_BYTES, compression=COMPRESSION,
-                            index_types=IndexType.ALL, enable_crcs=True, enable_data_crcs=True)
-        self._mcap.start(profile=PROFILE, library=LIBRARY)
-        self._mcap.add_metadata(RUN_METADATA, _metadata_strings(self.run_metadata))
-        self._mcap.add_metadata(SEGMENT_METADATA, _metadata_strings(
+        self._mcap = McapStream(self._stream, profile=PROFILE, library=LIBRARY)
+        self._mcap.metadata(RUN_METADATA, _metadata_strings(self.run_metadata))
+        self._mcap.metadata(SEGMENT_METADATA, _metadata_strings(
             {"index": segment, "resumed_after_tick": resumed_after_tick}))
         for name in blobs:
-            self._mcap.add_attachment(create_time=0, log_time=0, name=name, media_type=_media_type(name),
-                                      data=blobs[name])
+            self._mcap.attachment(name, _media_type(name), blobs[name])
         self._channels: dict[str, int] = {}
         for topic in FIXED_TOPICS:
             self._channel(topic, {})
@@ -172,14 +164,12 @@ class RunWriter:
     def _channel(self, topic: str, metadata: dict[str, str]) -> int:
         channel_id = self._channels.get(topic)
         if channel_id is None:
-            channel_id = self._mcap.register_channel(topic=topic, message_encoding=ENCODING, schema_id=0,
-                                                     metadata=metadata)
+            channel_id = self._mcap.channel(topic, ENCODING, metadata)
             self._channels[topic] = channel_id
         return channel_id
 
     def _add(self, topic: str, sequence: int, sim_ns: int, data: bytes) -> None:
-        self._mcap.add_message(channel_id=self._channels[topic], log_time=sim_ns, publish_time=sim_ns,
-                               data=data, sequence=sequence)
+        self._mcap.message(self._channels[topic], sequence, sim_ns, data)
         self.messages += 1
         self.bytes += len(data)
 
@@ -228,7 +218,8 @@ class RunWriter:
         misplaced = [key for key in _WALL_KEYS if key in summary]
         if misplaced:
             raise ValueError(f"summary keys {misplaced} are wall-clock facts; pass them as close(wall=...)")
-        self._mcap.add_metadata(SUMMARY_METADATA, _metadata_strings(summary))
+        self._mcap.flush()
+        self._mcap.metadata(SUMMARY_METADATA, _metadata_strings(summary))
         self._mcap.finish()
         self._stream.close()
         self._closed = True

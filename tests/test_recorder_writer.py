@@ -6,11 +6,16 @@ from __future__ import annotations
 
 import json
 import socket
+import struct
 import time
+from io import BytesIO
 from pathlib import Path
 
 import pytest
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
 from mcap.reader import NonSeekingReader, make_reader
+from mcap.records import Chunk, Message, MessageIndex
 
 from bus.codec import decode_value
 from bus.errors import ScenarioError
@@ -77,6 +82,18 @@ def test_file_passes_mcap_reader_with_crc_validation(tmp_path, scenario):
     assert attachments["plans/plan.txt"] == (scenario.directory / "plans" / "plan.txt").read_bytes()
     assert json.loads(metadata["simrob.run"]["seed"]) == 7
     assert json.loads(metadata["simrob.summary"]["ticks"]) == 20
+    assert summary.statistics.message_count == len(messages)
+    assert sum(summary.statistics.channel_message_counts.values()) == len(messages)
+    data = path.read_bytes()
+    for index in summary.chunk_indexes:  # every message index points at its messages inside the chunk
+        chunk = Chunk.read(ReadDataStream(BytesIO(data[index.chunk_start_offset + 9:])))
+        for channel_id, offset in index.message_index_offsets.items():
+            assert data[offset] == Opcode.MESSAGE_INDEX
+            entries = MessageIndex.read(ReadDataStream(BytesIO(data[offset + 9:]))).records
+            for log_time, position in entries:
+                message = Message.read(ReadDataStream(BytesIO(chunk.data[position + 9:])),
+                                       struct.unpack("<Q", chunk.data[position + 1:position + 9])[0])
+                assert (message.channel_id, message.log_time) == (channel_id, log_time)
     with open(path, "rb") as handle:  # the streaming reader also checks the data section CRC
         assert sum(1 for _ in NonSeekingReader(handle, validate_crcs=True).iter_messages()) == len(messages)
 
