@@ -28,7 +28,7 @@ class LocalizerConfig:
     robot's width). wall_thickness_m: thickness of the map's centre-line walls (as the world extrudes).
     """
 
-    impl: str = "thesis"
+    impl: str = "thesis"            # set by the participant class, not a [roles.localizer] key
     particles: int = 500
     init: str = "uniform"
     init_pose: tuple[float, float, float] | None = None
@@ -87,13 +87,14 @@ class LocalizerConfig:
 _FRACTIONS = {"init_probability", "relocalize_below", "relocalize_fraction", "filter_above", "localized_probability",
               "localized_grouped", "group_similarity", "z_hit", "z_rand", "kld_err", "alpha_slow", "alpha_fast",
               "noise_distance", "noise_turn", "filter_margin_frac"}
-_CHOICES = {"impl": IMPLS, "init": INITS, "model": MODELS, "likelihood": ("field", "beam")}
+_CHOICES = {"init": INITS, "model": MODELS, "likelihood": ("field", "beam")}
 
 
-def parse_config(file: str, params: Mapping[str, Any]) -> LocalizerConfig:
-    """`[roles.localizer]` params -> LocalizerConfig; ScenarioError naming the field for anything wrong."""
-    known = {f.name: f for f in fields(LocalizerConfig)}
-    values: dict[str, Any] = {}
+def parse_config(file: str, params: Mapping[str, Any], impl: str = "thesis") -> LocalizerConfig:
+    """`[roles.localizer]` params -> LocalizerConfig for the implementation `impl` (IMPLS); ScenarioError
+    naming the field for anything wrong."""
+    known = {f.name: f for f in fields(LocalizerConfig) if f.name != "impl"}
+    values: dict[str, Any] = {"impl": impl}
     for key, value in params.items():
         field = f"roles.localizer.{key}"
         if key not in known:

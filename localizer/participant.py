@@ -17,8 +17,8 @@ from scenarios.robot import robot_config
 PARTICLE_ROWS = 500
 
 
-def _config(scenario: Any, params: Any) -> LocalizerConfig:
-    return parse_config(str(scenario.path), params)
+def _config(scenario: Any, params: Any, impl: str) -> LocalizerConfig:
+    return parse_config(str(scenario.path), params, impl)
 
 
 def build_plan(scenario: Any, config: LocalizerConfig, robot: Any) -> tuple[PolygonMap, Any]:
@@ -32,7 +32,8 @@ def build_plan(scenario: Any, config: LocalizerConfig, robot: Any) -> tuple[Poly
 
 
 class Localizer(Participant):
-    """Monte Carlo localization (impl 'thesis': the thesis's MCL; 'amcl': likelihood field, KLD, augmented).
+    """The thesis's Monte Carlo localizer (`impl = "localizer.participant:Localizer"`); `AmclLocalizer` is the
+    modern one in the same role and contract.
 
     Entries: estimate {x_m, y_m, theta_rad, probability, dispersion_m, grouped, localized, cycles_localized};
     filtered {sensors (k,) int64, readings_m (k,), points (k, 2)}; particles (≤ 500, 4) x, y, θ, probability;
@@ -41,11 +42,12 @@ class Localizer(Participant):
 
     role = "localizer"
     period = 1
+    impl = "thesis"
     reads = ("world/ranges", "world/encoders", "functional/map_updates")
 
     @classmethod
     def check(cls, scenario: Any, spec: Any) -> None:
-        config = _config(scenario, spec.params)
+        config = _config(scenario, spec.params, cls.impl)
         robot = robot_config(scenario)
         sensor_layout(str(scenario.path), robot)
         plan, maps = build_plan(scenario, config, robot)
@@ -59,7 +61,7 @@ class Localizer(Participant):
 
     def setup(self, ctx: Context) -> None:
         self.ctx = ctx
-        self.config = _config(ctx.scenario, ctx.params)
+        self.config = _config(ctx.scenario, ctx.params, self.impl)
         self.robot = robot_config(ctx.scenario)
         self.layout = sensor_layout(str(ctx.scenario.path), self.robot)
         self.base_plan, self.maps = build_plan(ctx.scenario, self.config, self.robot)
@@ -202,3 +204,10 @@ class Localizer(Participant):
             self.filter.restore(state["filter"])
         last = state.get("last")
         self.last = None if last is None else dict(last)
+
+
+class AmclLocalizer(Localizer):
+    """Likelihood-field (or beam) AMCL with KLD-sampling and augmented-MCL recovery
+    (`impl = "localizer.participant:AmclLocalizer"`); same entries as Localizer."""
+
+    impl = "amcl"

@@ -1,0 +1,189 @@
+"""A modern Monte Carlo localizer beside the thesis's: likelihood-field or beam sensor model, low-variance
+resampling, KLD-sampling of the particle count and augmented MCL (w_slow / w_fast) random injection
+(Thrun, Burgard & Fox, Probabilistic Robotics, ch. 4, 6, 8). Same arrays-in, arrays-out contract as
+ThesisMCL; `probability` is the thesis's similarity of the estimate pose, so the localized rule means
+the same for both."""
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+import numpy as np
+
+from bus import detmath
+from localizer.estimate import RuleTracker
+from localizer.likelihood import DistanceField
+from localizer.mcl import Update
+from localizer.motion import Kinematics, move, wrap
+from localizer.sensor_model import SensorModel, sensor_origins
+
+TWO_PI = 2.0 * math.pi
+
+
+def kld_count(k: np.ndarray, err: float, z: float) -> np.ndarray:
+    """Particles needed so that the K-L divergence to the true posterior stays below err with quantile z,
+    for k occupied bins (Fox 2003): (k-1)/(2 err) (1 - 2/(9(k-1)) + sqrt(2/(9(k-1))) z)^3."""
+    km1 = np.maximum(np.asarray(k, dtype=np.float64) - 1.0, 1.0)
+    a = 2.0 / (9.0 * km1)
+    base = 1.0 - a + np.sqrt(a) * z
+    return np.where(np.asarray(k) > 1, km1 / (2.0 * err) * base * base * base, 1.0)
+
+
+class AMCL:
+    """Particles (n, 4): x_m, y_m, theta_rad, normalised weight; n adapts in [min_particles, particles]."""
+
+    def __init__(self, model: SensorModel, plan: Any, kinematics: Kinematics, config: Any, rng: Any):
+        self.model, self.kinematics, self.c, self.rng = model, kinematics, config, rng
+        self.free, self.inside = plan.free_grid, plan.inside_grid
+        self.field = DistanceField(plan.segments_m, plan.bounds_m, config.table_cell_m, cap_m=4 * config.sigma_hit_m)
+        self.tracker = RuleTracker(config.rule())
+        self.particles = np.zeros((config.particles, 4))
+        self.w_slow = 0.0
+        self.w_fast = 0.0
+        layout = model.layout
+        self._span2 = (layout.max_m - layout.min_m) ** 2
+
+    # --- initial spread and motion ------------------------------------------------------------
+    def init_known(self, x_m: float, y_m: float, theta_rad: float, pos_std_m: float, theta_std_rad: float,
+                   probability: float = 0.0) -> None:
+        n = self.c.particles
+        noise = np.asarray(self.rng.normal_array(3 * n, 0.0, 1.0)).reshape(3, n)
+        self.particles = np.column_stack([x_m + pos_std_m * noise[0], y_m + pos_std_m * noise[1],
+                                          wrap(theta_rad + theta_std_rad * noise[2]), np.full(n, 1.0 / n)])
+        self.tracker.streak = 0
+
+    def init_uniform(self, within: np.ndarray | None = None) -> None:
+        n = self.c.particles
+        self.particles = np.column_stack([self._uniform(n, within), np.full(n, 1.0 / n)])
+        self.tracker.streak = 0
+
+    def _uniform(self, n: int, within: np.ndarray | None = None) -> np.ndarray:
+        xy = self.free.sample(self.rng, n, within)
+        return np.column_stack([xy, np.asarray(self.rng.uniform_array(n)) * TWO_PI - math.pi])
+
+    def motion(self, encoders: Mapping[str, float], dt_s: float) -> None:
+        self.particles = move(self.particles, encoders, dt_s, self.kinematics, self.rng)
+
+    def replace_map(self, model: SensorModel, plan: Any) -> None:
+        self.model, self.free, self.inside = model, plan.free_grid, plan.inside_grid
+        self.field = DistanceField(plan.segments_m, plan.bounds_m, self.c.table_cell_m, cap_m=4 * self.c.sigma_hit_m)
+
+    # --- sensor model -------------------------------------------------------------------------
+    def log_likelihood(self, readings_m: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, int]:
+        """(S,) readings (NaN unusable), (N, 3) poses -> (N,) log-likelihood and the number of beams used."""
+        c, lay = self.c, self.model.layout
+        usable = np.isfinite(readings_m)
+        z = np.where(usable, readings_m, 0.0)
+        if c.likelihood == "field":
+            usable &= z < lay.max_m                       # max-range readings carry no endpoint
+            ox, oy = sensor_origins(poses, lay)
+            angle = poses[:, 2:3] + lay.yaw_rad[None, :]
+            ex, ey = ox + z[None, :] * np.cos(angle), oy + z[None, :] * np.sin(angle)
+            d = self.field.lookup(ex, ey)
+            p = c.z_hit * detmath.exp(-(d * d) / (2.0 * c.sigma_hit_m ** 2)) + c.z_rand / lay.max_m[None, :]
+        else:
+            expected = self.model.simulate(poses)
+            sigma = c.sigma_hit_m + lay.error[None, :] * expected
+            diff = z[None, :] - expected
+            gauss = detmath.exp(-(diff * diff) / (2.0 * sigma * sigma)) / (sigma * math.sqrt(TWO_PI))
+            at_max = (z[None, :] >= lay.max_m[None, :]) & (expected >= lay.max_m[None, :])
+            p = c.z_hit * gauss + c.z_rand / lay.max_m[None, :] + np.where(at_max, 1.0, 0.0)
+        logp = np.where(usable[None, :], detmath.log(p), 0.0)
+        ll = logp.sum(axis=1)
+        ll = np.where(self.inside.is_free(poses[:, :2]), ll, -np.inf)
+        return ll, int(np.count_nonzero(usable))
+
+    def thesis_similarity(self, readings_m: np.ndarray, pose: np.ndarray) -> float:
+        usable = np.isfinite(readings_m)
+        sim = self.model.simulate(pose[None, :])[0]
+        diff = np.where(usable, readings_m - sim, 0.0)
+        w_max = math.sqrt(float(np.where(usable, self._span2, 0.0).sum()))
+        return 0.0 if w_max == 0 else max(0.0, 1.0 - math.sqrt(float((diff * diff).sum())) / w_max)
+
+    # --- resampling ---------------------------------------------------------------------------
+    def _bins(self, p: np.ndarray) -> np.ndarray:
+        c = self.c
+        bx = np.floor(p[:, 0] / c.kld_bin_m).astype(np.int64)
+        by = np.floor(p[:, 1] / c.kld_bin_m).astype(np.int64)
+        bt = np.floor((p[:, 2] + math.pi) / c.kld_bin_rad).astype(np.int64)
+        return (bx * 1_000_003 + by) * 1_009 + bt
+
+    def resample(self, weights: np.ndarray, p_random: float) -> np.ndarray:
+        """Low-variance resampling of `particles` candidates, visited in random order, cut at the KLD count;
+        each kept particle is replaced by a uniform one with probability p_random. Returns (n, 3) poses."""
+        c = self.c
+        n_max = c.particles
+        start = float(self.rng.uniform()) / n_max
+        cumulative = np.cumsum(weights)
+        cumulative = cumulative / cumulative[-1]
+        pointers = start + np.arange(n_max) / n_max
+        chosen = np.minimum(np.searchsorted(cumulative, pointers, side="right"), weights.shape[0] - 1)
+        order = np.argsort(np.asarray(self.rng.uniform_array(n_max)), kind="stable")
+        candidates = self.particles[chosen[order], :3]
+        bins = self._bins(candidates)
+        _, first = np.unique(bins, return_index=True)
+        new_bin = np.zeros(n_max, dtype=np.int64)
+        new_bin[first] = 1
+        k = np.cumsum(new_bin)
+        need = kld_count(k, c.kld_err, c.kld_z)
+        enough = (np.arange(1, n_max + 1) >= need) & (np.arange(1, n_max + 1) >= c.min_particles)
+        n = int(np.argmax(enough)) + 1 if enough.any() else n_max
+        poses = candidates[:n].copy()
+        inject = np.asarray(self.rng.uniform_array(n)) < p_random
+        if inject.any():
+            poses[inject] = self._uniform(int(np.count_nonzero(inject)))
+        return poses
+
+    # --- the cycle ----------------------------------------------------------------------------
+    def update(self, readings_m: np.ndarray) -> Update:
+        c = self.c
+        readings_m = np.asarray(readings_m, dtype=np.float64)
+        ll, used = self.log_likelihood(readings_m, self.particles[:, :3])
+        top = float(np.max(ll))
+        if not np.isfinite(top):
+            weights = np.full(ll.shape[0], 1.0 / ll.shape[0])
+            w_avg = 0.0
+        else:
+            raw = detmath.exp(ll - top)
+            weights = raw / raw.sum()
+            per_beam = detmath.exp(np.where(np.isfinite(ll), ll, -1e300) / max(used, 1))
+            w_avg = float(per_beam.mean())
+        self.w_slow = w_avg if self.w_slow == 0.0 else self.w_slow + c.alpha_slow * (w_avg - self.w_slow)
+        self.w_fast = w_avg if self.w_fast == 0.0 else self.w_fast + c.alpha_fast * (w_avg - self.w_fast)
+        self.particles[:, 3] = weights
+        pose, spread, grouped = self.estimate()
+        probability = self.thesis_similarity(readings_m, pose)
+        self.tracker.update(probability, spread, grouped)
+        p_random = max(0.0, 1.0 - self.w_fast / self.w_slow) if self.w_slow > 0 else 0.0
+        poses = self.resample(weights, p_random)
+        self.particles = np.column_stack([poses, np.full(poses.shape[0], 1.0 / poses.shape[0])])
+        empty = np.zeros(0, dtype=np.int64)
+        return Update(pose, probability, spread, grouped, p_random > 0, empty, np.zeros(0), np.zeros((0, 2)))
+
+    def estimate(self) -> tuple[np.ndarray, float, float]:
+        """Weighted mean of the particles within 2 group radii of the heaviest one (θ by the circular mean),
+        the weighted mean distance of all particles to it, and the weight share within one group radius."""
+        p, radius = self.particles, self.c.group_radius_m
+        w = p[:, 3]
+        best = int(np.argmax(w))
+        d = np.sqrt((p[:, 0] - p[best, 0]) ** 2 + (p[:, 1] - p[best, 1]) ** 2)
+        near = d <= 2 * radius
+        wn = w * near
+        total = wn.sum()
+        x = float((wn * p[:, 0]).sum() / total)
+        y = float((wn * p[:, 1]).sum() / total)
+        theta = float(detmath.atan2((wn * np.sin(p[:, 2])).sum(), (wn * np.cos(p[:, 2])).sum()))
+        de = np.sqrt((p[:, 0] - x) ** 2 + (p[:, 1] - y) ** 2)
+        spread = float((w * de).sum() / w.sum())
+        grouped = float((w * (de <= radius)).sum() / w.sum())
+        return np.array([x, y, theta]), spread, grouped
+
+    # --- checkpoint ---------------------------------------------------------------------------
+    def state(self) -> dict:
+        return {"particles": self.particles.copy(), "streak": int(self.tracker.streak),
+                "w_slow": self.w_slow, "w_fast": self.w_fast}
+
+    def restore(self, state: Mapping[str, Any]) -> None:
+        self.particles = np.array(state["particles"], dtype=np.float64).reshape(-1, 4)
+        self.tracker.streak = int(state["streak"])
+        self.w_slow, self.w_fast = float(state["w_slow"]), float(state["w_fast"])
