@@ -2,6 +2,8 @@
 
 Speeds are printed with ratios against baselines measured in the same process: per-tick flushing
 against one flush every 100 ticks, and a full in-process run with the recorder against without it.
+Times are this process's CPU time (user + system, file writes included), best of the repeats, so
+that other load on the machine does not enter the ratios.
 """
 from __future__ import annotations
 
@@ -16,14 +18,14 @@ from recorder.writer import RunWriter
 
 
 def _write(folder: Path, scenario, items, flush_every: int) -> tuple[float, RunWriter]:
-    started = time.perf_counter()
+    started = time.process_time()
     writer = RunWriter(folder / "run.mcap", scenario, "bench", ["world", "localizer"])
     for item in items:
         writer.write_tick(item.tick, item.sim_ns, item.grant, item.writes, item.fingerprint)
         if item.tick % flush_every == 0:
             writer.flush()
     writer.close({"ticks": len(items)})
-    return time.perf_counter() - started, writer
+    return time.process_time() - started, writer
 
 
 def writer_speed(ticks: int, particles: int, rays: int, repeats: int) -> dict:
@@ -48,40 +50,49 @@ def writer_speed(ticks: int, particles: int, rays: int, repeats: int) -> dict:
 
 
 def run_slowdown(scenario_name: str, repeats: int, ticks: int | None) -> dict:
-    """Wall time of an in-process run with a RunWriter sink against the same run without one (best of)."""
+    """CPU time of an in-process run with a RunWriter sink against the same run without one (best of
+    `repeats`), and the writer's own time inside the recorded run (the rest of the difference is
+    the recorder role's place in the lockstep)."""
     from bus.inproc import run_scenario
     from scenarios.loader import load_scenario
 
     scenario = load_scenario(scenario_name).with_overrides(ticks=ticks)
-    plain, idle, recorded, fingerprints = [], [], [], set()
+    plain, recorded, writer_s, fingerprints = [], [], [], set()
     with tempfile.TemporaryDirectory(prefix="simrob-bench-") as tmp:
         for repeat in range(repeats):
-            started = time.perf_counter()
+            started = time.process_time()
             fingerprints.add(run_scenario(scenario, run_id="bench").fingerprint)
-            plain.append(time.perf_counter() - started)
-            started = time.perf_counter()
-            fingerprints.add(run_scenario(scenario, sinks=[_NullSink()], run_id="bench").fingerprint)
-            idle.append(time.perf_counter() - started)
-            writer = RunWriter(Path(tmp) / f"r{repeat}" / "run.mcap", scenario, "bench", list(scenario.role_names))
-            started = time.perf_counter()
-            fingerprints.add(run_scenario(scenario, sinks=[writer], run_id="bench").fingerprint)
-            recorded.append(time.perf_counter() - started)
-    return {"scenario": scenario_name, "ticks": scenario.ticks, "without_s": min(plain), "null_sink_s": min(idle),
-            "with_s": min(recorded), "slowdown": min(recorded) / min(plain),
-            "writer_slowdown": min(recorded) / min(idle), "same_fingerprint": len(fingerprints) == 1}
+            plain.append(time.process_time() - started)
+            sink = _Timed(RunWriter(Path(tmp) / f"r{repeat}" / "run.mcap", scenario, "bench",
+                                    list(scenario.role_names)))
+            started = time.process_time()
+            fingerprints.add(run_scenario(scenario, sinks=[sink], run_id="bench").fingerprint)
+            recorded.append(time.process_time() - started)
+            writer_s.append(sink.seconds)
+    return {"scenario": scenario_name, "ticks": scenario.ticks, "without_s": min(plain), "with_s": min(recorded),
+            "slowdown": min(recorded) / min(plain), "writer_s": min(writer_s),
+            "writer_share": min(writer_s) / min(plain), "writer_us_per_tick": min(writer_s) / scenario.ticks * 1e6,
+            "same_fingerprint": len(fingerprints) == 1}
 
 
-class _NullSink:
-    """A tick sink that keeps nothing: the recorder role's lockstep cost without the MCAP writer."""
+class _Timed:
+    """A tick sink around a RunWriter that adds up the CPU time spent in it."""
+
+    def __init__(self, writer: RunWriter):
+        self.writer, self.seconds = writer, 0.0
 
     def write_tick(self, tick, sim_ns, grant, writes, fingerprint) -> None:
-        pass
+        started = time.process_time()
+        self.writer.write_tick(tick, sim_ns, grant, writes, fingerprint)
+        self.seconds += time.process_time() - started
 
     def flush(self) -> None:
-        pass
+        started = time.process_time()
+        self.writer.flush()
+        self.seconds += time.process_time() - started
 
     def close(self, summary: dict) -> None:
-        pass
+        self.writer.close(summary)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -114,8 +125,8 @@ def main(argv: list[str] | None = None) -> int:
         r = result["run"]
         print(f"run {r['scenario']} ({r['ticks']} ticks): {r['without_s']:.3f} s without recorder, "
               f"{r['with_s']:.3f} s with: slow-down x{r['slowdown']:.3f} "
-              f"({'same' if r['same_fingerprint'] else 'DIFFERENT'} fingerprint); the MCAP writer alone "
-              f"x{r['writer_slowdown']:.3f} against the recorder role with a null sink ({r['null_sink_s']:.3f} s)")
+              f"({'same' if r['same_fingerprint'] else 'DIFFERENT'} fingerprint); the MCAP writer itself: "
+              f"{r['writer_us_per_tick']:.0f} us/tick, {r['writer_share']:.1%} of the run without recorder")
     if args.json:
         print(json.dumps(result, sort_keys=True))
     return 0
