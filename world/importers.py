@@ -131,9 +131,34 @@ def ros_map_solid(yaml_path: Path, field: str, wall_height_m: float) -> Solid:
     return Solid(np.vstack(vertices), np.vstack(faces), shapely.unary_union(outlines))
 
 
+def section_segments(vertices: np.ndarray, faces: np.ndarray, z_m: float) -> MultiLineString:
+    """The mesh's cut by the plane z = z_m as 2D segments (vertices on the plane count as above it)."""
+    tri = vertices[faces]
+    s = tri[:, :, 2] - z_m
+    above = s >= 0
+    crossing = above.any(axis=1) & ~above.all(axis=1)
+    tri, above = tri[crossing], above[crossing]
+    points = []
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        cut = above[:, i] != above[:, j]
+        # the same cut point, bit for bit, for both triangles sharing an edge: order its ends
+        a, b = tri[:, i], tri[:, j]
+        swap = (a[:, 0] > b[:, 0]) | ((a[:, 0] == b[:, 0]) & ((a[:, 1] > b[:, 1]) | ((a[:, 1] == b[:, 1]) & (a[:, 2] > b[:, 2]))))
+        lo, hi = np.where(swap[:, None], b, a), np.where(swap[:, None], a, b)
+        s_lo, s_hi = lo[:, 2] - z_m, hi[:, 2] - z_m
+        f = s_lo / np.where(cut, s_lo - s_hi, 1.0)
+        points.append((cut, lo[:, :2] + (hi[:, :2] - lo[:, :2]) * f[:, None]))
+    lines = []
+    for k in range(tri.shape[0]):
+        ends = [tuple(float(v) for v in p[k]) for cut, p in points if cut[k]]
+        if len(ends) == 2 and ends[0] != ends[1]:
+            lines.append(LineString(ends))
+    return MultiLineString(lines)
+
+
 def mesh_solid(path: Path, field: str, section_z_m: float) -> Solid:
     """A mesh file (OBJ, STL, PLY, GLB/glTF, OFF; z up, metres) -> a solid; its outline is the mesh's
-    cross-section at height section_z_m (closed loops as polygons, open ones as lines)."""
+    cross-section at height section_z_m (closed loops as polygons, plus the cut segments themselves)."""
     import trimesh
     _require_file(path, field, "mesh file")
     if path.suffix.lower() not in MESH_SUFFIXES:
@@ -147,14 +172,7 @@ def mesh_solid(path: Path, field: str, section_z_m: float) -> Solid:
         raise ScenarioError(str(path), field, "holds no triangles", "export a triangle mesh")
     vertices = np.asarray(loaded.vertices, dtype=np.float64)
     faces = np.asarray(loaded.faces, dtype=np.int64)
-    section = loaded.section(plane_origin=[0.0, 0.0, section_z_m], plane_normal=[0.0, 0.0, 1.0])
-    parts = []
-    if section is not None:
-        for loop in section.discrete:
-            xy = [(float(p[0]), float(p[1])) for p in loop]
-            if len(xy) >= 4 and xy[0] == xy[-1] and Polygon(xy).is_valid and Polygon(xy).area > 0:
-                parts.append(Polygon(xy))
-            elif len(xy) >= 2:
-                parts.append(LineString(xy))
+    segments = section_segments(vertices, faces, section_z_m)
+    parts = list(shapely.polygonize(list(segments.geoms)).geoms) + [segments] if len(segments.geoms) else []
     outline = shapely.unary_union(parts) if parts else MultiLineString()
     return Solid(vertices, faces, outline)

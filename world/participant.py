@@ -121,10 +121,6 @@ class World(Participant):
             raise ScenarioError(file, "robot.start_pose", f"the robot's footprint overlaps {blocker!r} at the start",
                                 "move the start pose into free space")
         names = set(env.names)
-        world_events = [e for e in scenario.events if e.action in WORLD_ACTIONS]
-        if world_events and "director" not in scenario.role_names:
-            raise ScenarioError(file, "events", "world edits are scheduled but no director role publishes them",
-                                "add [roles.director] with impl = \"bus.director:Director\"")
         for i, event in enumerate(scenario.events):
             if event.action not in WORLD_ACTIONS:
                 continue
