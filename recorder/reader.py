@@ -23,7 +23,7 @@ from mcap.stream_reader import CRCValidationError, breakup_chunk
 
 from bus.codec import CodecError, Envelope, decode_value, encode_value
 from recorder.errors import RecordingError, RecordingWarning
-from recorder.layout import (EVENT_TOPICS, FINGERPRINT_TOPIC, FORMAT, GRANT_TOPIC, PROFILE, RUN_METADATA,
+from recorder.layout import (EVENT_TOPICS, FINGERPRINT_TOPIC, FIXED_TOPICS, FORMAT, GRANT_TOPIC, PROFILE, RUN_METADATA,
                              SEGMENT_METADATA, SUMMARY_METADATA, segment_index, segment_paths)
 
 MAGIC = bytes([137, 77, 67, 65, 80, 48, 13, 10])
@@ -216,7 +216,7 @@ class RunReader:
         self._quiet = quiet
         self._segments = [_Segment(p) for p in paths]
         self._take_after: list[int] = []
-        self._counts: dict[str, int] = {}
+        self._counts: dict[str, int] = dict.fromkeys(FIXED_TOPICS, 0)
         self._fingerprints: dict[int, bytes] = {}
         self.last_tick: int | None = None
         self.fingerprint: bytes | None = None
@@ -316,7 +316,8 @@ class RunReader:
         return found
 
     def channels(self) -> dict[str, int]:
-        """{topic: message count} over the recording (a tick recorded in two segments counts once)."""
+        """{topic: message count} over the recording, the clock and event channels always listed (a tick
+        recorded in two segments counts once)."""
         return dict(sorted(self._counts.items()))
 
     def fingerprint_at(self, tick: int) -> bytes | None:

@@ -173,13 +173,21 @@ class RerunLogger:
 
 
 class RerunSink:
-    """A tick sink for the runtime: logs every closed tick to Rerun (e.g. a spawned viewer for `run --view`)."""
+    """A tick sink for the runtime: logs every closed tick to Rerun, to a spawned viewer (`run --view`)
+    and/or to an .rrd file as the run goes."""
 
-    def __init__(self, scenario, run_id: str, spawn: bool = True):
-        self.rec = rr.RecordingStream(APPLICATION, recording_id=run_id)
-        if spawn:
+    def __init__(self, scenario, run_id: str, spawn: bool = True, rrd: Path | None = None):
+        self.rec = rr.RecordingStream(APPLICATION, recording_id=run_id, send_properties=False)
+        if spawn and rrd is not None:
+            self.rec.spawn(connect=False)
+            self.rec.set_sinks(rr.GrpcSink(), rr.FileSink(str(rrd)))
+        elif spawn:
             self.rec.spawn()
+        elif rrd is not None:
+            self.rec.save(rrd)
         self.logger = RerunLogger(self.rec, scenario)
+        for note in self.logger.notes:
+            self.rec.log("status/notes", rr.TextLog(note), static=True)
 
     def write_tick(self, tick: int, sim_ns: int, grant: bytes, writes: list[tuple[str, bytes]],
                    fingerprint: bytes) -> None:
@@ -190,6 +198,7 @@ class RerunSink:
 
     def close(self, summary: dict) -> None:
         self.rec.flush()
+        self.rec.disconnect()
 
 
 def rrd_from_recording(run_dir: str | Path, out: str | Path | None = None) -> Path:

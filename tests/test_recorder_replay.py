@@ -231,3 +231,22 @@ def test_trinity_replays_with_the_world_live_against_the_recorded_driver(tmp_pat
         replayed = replay(tmp_path, live=live)
         assert replayed.equal, (live, replayed.first_divergence)
         assert replayed.fingerprint == result.fingerprint
+
+
+def test_a_recording_of_another_scenario_version_is_reported_before_replaying(counters, tmp_path, monkeypatch):
+    import shutil
+
+    import recorder.replay as replay_module
+
+    folder, _, scenario = counters
+    copy = tmp_path / "scenarios"
+    shutil.copytree(scenario.directory, copy / "counters")
+    (copy / "counters" / "scenario.toml").write_text(scenario.path.read_text() + "\n# edited\n")
+    monkeypatch.setattr(replay_module, "SCENARIOS_DIR", copy)
+    monkeypatch.setattr(replay_module, "package_versions", lambda: {**RunReader(folder).metadata["versions"],
+                                                                    "numpy": "0.0"})
+    notes = replay_module.environment_changes(RunReader(folder))
+    assert any("another version of scenario counters/scenario.toml (scenario.toml differ" in n for n in notes)
+    assert any("numpy" in n and "0.0" in n for n in notes)
+    replayed = replay(folder, live=["beta"])
+    assert replayed.equal and len(replayed.warnings) == 2  # the recorded version is what replays

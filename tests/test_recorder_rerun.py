@@ -97,3 +97,17 @@ def test_particle_colours_run_from_blue_to_red():
     colors = probability_colors(np.array([0.1, 0.5, 0.9]))
     assert colors[0].tolist() == [0, 40, 255] and colors[2].tolist() == [255, 40, 0]
     assert colors[1, 0] == 127
+
+
+def test_a_run_can_log_to_an_rrd_as_it_goes(tmp_path):
+    from recorder.rerun_view import RerunSink
+
+    scenario = synthetic.write_scenario(tmp_path / "scenario")
+    sink = RerunSink(scenario, "live", spawn=False, rrd=tmp_path / "live.rrd")
+    for item in synthetic.ticks(10, particles=20):
+        sink.write_tick(item.tick, item.sim_ns, item.grant, item.writes, item.fingerprint)
+        sink.flush()
+    sink.close({"ticks": 10})
+    printed = run_rerun("rrd", "print", str(tmp_path / "live.rrd"))
+    assert printed.returncode == 0, printed.stderr
+    assert "/world/localizer/particles" in printed.stdout and "/metrics/probability" in printed.stdout
