@@ -109,6 +109,7 @@ class RunWriter:
         self.path = Path(path)
         self.segment = segment
         self.last_tick = resumed_after_tick
+        self._segment_last: int | None = None
         self.messages = 0
         self.bytes = 0
         self._closed = False
@@ -143,8 +144,8 @@ class RunWriter:
         """Continue a run whose recorder died: a new segment after the last one on disk.
 
         The new writer's `last_tick` is the last tick the earlier segments hold completely (None when
-        none): the runtime re-sends from the tick after it. Ticks written again are checked equal
-        by the reader.
+        none): the runtime continues after it. A restarted runtime may also re-send ticks up to it
+        (e.g. from an older checkpoint): they are written again and the reader checks them equal.
         """
         from recorder.reader import RunReader
 
@@ -184,8 +185,8 @@ class RunWriter:
         sim_ns: the tick's sim time in ns (log and publish time of every message); fingerprint: 32 bytes.
         """
         self._check_open()
-        if self.last_tick is not None and tick <= self.last_tick:
-            raise ValueError(f"tick {tick} written after tick {self.last_tick}; ticks must increase")
+        if self._segment_last is not None and tick <= self._segment_last:
+            raise ValueError(f"tick {tick} written after tick {self._segment_last}; ticks must increase")
         if len(fingerprint) != 32:
             raise ValueError(f"fingerprint of tick {tick} has {len(fingerprint)} bytes, not 32")
         keys = [key for key, _ in writes]
@@ -198,7 +199,8 @@ class RunWriter:
                 self._channel(key, {"role": role})
             self._add(key, tick, sim_ns, bytes(data))
         self._add(FINGERPRINT_TOPIC, tick, sim_ns, encode_value(bytes(fingerprint)))
-        self.last_tick = tick
+        self._segment_last = tick
+        self.last_tick = tick if self.last_tick is None else max(self.last_tick, tick)
 
     def write_event(self, kind: str, tick: int, sim_ns: int, payload: dict) -> None:
         """A swap or fault event at `tick` (payload: a canonical-encodable dict)."""

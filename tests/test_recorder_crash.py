@@ -116,9 +116,10 @@ def test_a_resumed_recorder_continues_in_a_new_segment(tmp_path, closed_run):
     del first  # the recorder dies: segment 0 is never closed
     second = RunWriter.resume(tmp_path / "run", scenario, "cut", ["world", "localizer"])
     assert second.path.name == "run.001.mcap" and second.last_tick == 9
-    for item in items[10:]:
+    for item in items[8:]:  # the restarted runtime re-sends ticks 8 and 9 from an older checkpoint
         second.write_tick(item.tick, item.sim_ns, item.grant, item.writes, item.fingerprint)
         second.flush()
+    assert second.last_tick == 24
     second.close({"ticks": 25})
     with pytest.warns(RecordingWarning, match="run.mcap"):
         reader = RunReader(tmp_path / "run" / "run.mcap")
