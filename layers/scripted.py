@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
+from bus import detmath
 from bus.errors import ScenarioError
 from bus.participant import Context, Participant
 from scenarios.robot import RobotConfig, _Table, robot_config
@@ -75,7 +76,7 @@ def path_pieces(file: str, path: Any, speed_mps: float, dt_s: float, robot: Robo
         n = max(1, round(length / (speed_mps * dt_s)))
         v = length / (n * dt_s)
         if robot.kind == "ackermann":
-            steer = 0.0 if yaw == 0.0 else yaw * math.atan(robot.wheelbase_m / radius)
+            steer = 0.0 if yaw == 0.0 else yaw * detmath.atan2(robot.wheelbase_m, radius)
             command = {"op": "drive", "speed_mps": v, "steer_rad": steer}
         else:
             w = 0.0 if yaw == 0.0 else (yaw * v / radius if radius > 0 else yaw * 2 * v / robot.axle_m)

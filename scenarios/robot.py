@@ -9,6 +9,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Mapping
 
+from bus import detmath
 from bus.errors import ScenarioError
 
 KINDS = ("ackermann", "differential")
@@ -292,8 +293,8 @@ def parse_sensors(file: str, sensors: Mapping[str, Any], robot: RobotConfig) -> 
         ring_table = _Table(file, "sensors", shared, _SENSOR_FIELDS)
         for i in range(n):
             yaw = 2 * math.pi * i / n
-            x = robot.center_x_m + radius * math.cos(yaw)
-            y = radius * math.sin(yaw)
+            x = robot.center_x_m + radius * detmath.cos(yaw)
+            y = radius * detmath.sin(yaw)
             preset = shared.get("preset", "sonar")
             result.append(_sensor(file, ring_table, f"{preset}_{i}", x, y, yaw, {}))
     else:

@@ -1,7 +1,12 @@
-"""Ackermann and differential-drive kinematics at constant speed: exact arcs (thesis §5.2.2)."""
+"""Ackermann and differential-drive kinematics at constant speed: exact arcs (thesis §5.2.2).
+
+Trigonometry through bus.detmath, so poses have the same bits on every CPU and libm.
+"""
 from __future__ import annotations
 
 import math
+
+from bus import detmath
 
 Pose = tuple[float, float, float]
 
@@ -19,17 +24,17 @@ def arc(pose: Pose, speed_mps: float, yaw_rate_radps: float, t_s: float) -> Pose
     """
     x, y, th = pose
     if yaw_rate_radps == 0.0:
-        return (x + speed_mps * t_s * math.cos(th), y + speed_mps * t_s * math.sin(th), th)
+        return (x + speed_mps * t_s * detmath.cos(th), y + speed_mps * t_s * detmath.sin(th), th)
     r = speed_mps / yaw_rate_radps
     th1 = th + yaw_rate_radps * t_s
-    return (x + r * (math.sin(th1) - math.sin(th)), y - r * (math.cos(th1) - math.cos(th)), wrap(th1))
+    return (x + r * (detmath.sin(th1) - detmath.sin(th)), y - r * (detmath.cos(th1) - detmath.cos(th)), wrap(th1))
 
 
 def ackermann_rates(speed_mps: float, steer_rad: float, wheelbase_m: float) -> tuple[float, float]:
     """(speed, yaw rate) of the rear-axle point: turning radius r = wheelbase / tan(steer) (thesis eq. 5.2)."""
     if steer_rad == 0.0:
         return speed_mps, 0.0
-    return speed_mps, speed_mps * math.tan(steer_rad) / wheelbase_m
+    return speed_mps, speed_mps * (detmath.sin(steer_rad) / detmath.cos(steer_rad)) / wheelbase_m
 
 
 def differential_rates(left_mps: float, right_mps: float, axle_m: float) -> tuple[float, float]:

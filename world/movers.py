@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 
+from bus import detmath
 from world.config import MoverSpec
 
 
@@ -14,8 +15,8 @@ class MoverPath:
         pts = pts + [pts[0]] if spec.loop else pts + pts[-2::-1]
         self.spec = spec
         self.points = pts
-        self.lengths = [math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(pts, pts[1:])]
-        self.headings = [math.atan2(b[1] - a[1], b[0] - a[0]) for a, b in zip(pts, pts[1:])]
+        self.lengths = [math.sqrt((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2) for a, b in zip(pts, pts[1:])]
+        self.headings = [detmath.atan2(b[1] - a[1], b[0] - a[0]) for a, b in zip(pts, pts[1:])]
         self.total_m = sum(self.lengths)
 
     def pose(self, time_s: float) -> tuple[float, float, float]:

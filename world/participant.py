@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 from shapely.geometry import Polygon
 
+from bus import detmath
 from bus.errors import ScenarioError
 from bus.participant import Context, Participant
 from scenarios.robot import RobotConfig, robot_config
@@ -99,7 +100,7 @@ def build_environment(config: WorldConfig, robot: RobotConfig) -> tuple[Environm
 def footprint_at(robot: RobotConfig, pose: tuple[float, float, float]) -> Polygon:
     """The robot's footprint polygon in the world at pose."""
     x, y, th = pose
-    c, s = math.cos(th), math.sin(th)
+    c, s = detmath.cos(th), detmath.sin(th)
     return Polygon([(x + c * px - s * py, y + s * px + c * py) for px, py in robot.footprint()])
 
 
@@ -249,7 +250,7 @@ class World(Participant):
         blocker = self.env.collision(footprint_at(r, self.pose))
         if blocker is not None:
             return 0.0, blocker
-        half_diag = math.hypot(r.length_m / 2 + abs(r.center_x_m), r.width_m / 2)
+        half_diag = math.sqrt((r.length_m / 2 + abs(r.center_x_m)) ** 2 + (r.width_m / 2) ** 2)
         reach = abs(v) * dt + abs(w) * dt * half_diag
         n = max(1, math.ceil(reach / (0.25 * min(r.length_m, r.width_m))))
         start = self.pose

@@ -1,9 +1,9 @@
 """Range sensors as the thesis models them (§5.4.2.4): random rays in a cone, shortest hit plus error."""
 from __future__ import annotations
 
-import math
-
 import numpy as np
+
+from bus import detmath
 
 from scenarios.robot import RangeSensorConfig
 
@@ -32,13 +32,13 @@ class RangeModel:
         """Ray origins and unit directions (n_rays, 3) in the world for the robot at pose, from n_rays
         uniforms in [0, 1)."""
         x, y, th = pose
-        c, s = math.cos(th), math.sin(th)
+        c, s = detmath.cos(th), detmath.sin(th)
         i = self.ray_sensor
         ox = x + c * self.x_m[i] - s * self.y_m[i]
         oy = y + s * self.x_m[i] + c * self.y_m[i]
         angle = th + self.yaw_rad[i] + (2.0 * uniforms - 1.0) * self.half_aperture_rad[i]
         origins = np.column_stack([ox, oy, self.z_m[i]])
-        directions = np.column_stack([np.cos(angle), np.sin(angle), np.zeros(self.n_rays)])
+        directions = np.column_stack([detmath.cos(angle), detmath.sin(angle), np.zeros(self.n_rays)])
         return origins, directions
 
     def readings(self, distances: np.ndarray, normals: np.ndarray) -> np.ndarray:

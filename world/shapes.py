@@ -1,6 +1,7 @@
 """Triangle meshes and 2D outlines of the world's primitive solids, built with elementwise float64 only.
 
-No matrix products (they may dispatch per CPU): vertices are placed with explicit sin/cos terms.
+No matrix products (they may dispatch per CPU) and no libm trigonometry: vertices are placed with
+explicit bus.detmath sin/cos terms.
 """
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
+
+from bus import detmath
 
 
 @dataclass(frozen=True)
@@ -68,16 +71,16 @@ def box(length_m: float, width_m: float, height_m: float) -> Solid:
 
 def cylinder(radius_m: float, height_m: float, sections: int = 16) -> Solid:
     """A vertical cylinder (a regular `sections`-gon prism circumscribing the circle) on z = 0."""
-    r = radius_m / math.cos(math.pi / sections)
-    pts = np.array([(r * math.cos(2 * math.pi * (i + 0.5) / sections), r * math.sin(2 * math.pi * (i + 0.5) / sections))
-                    for i in range(sections)])
+    r = radius_m / detmath.cos(math.pi / sections)
+    angles = 2 * math.pi * (np.arange(sections) + 0.5) / sections
+    pts = np.column_stack([r * detmath.cos(angles), r * detmath.sin(angles)])
     return prism(pts, 0.0, height_m)
 
 
 def wall(a: tuple[float, float], b: tuple[float, float], thickness_m: float, height_m: float) -> Solid:
     """A wall box along segment a-b (world frame), lengthened by thickness/2 at both ends."""
     dx, dy = b[0] - a[0], b[1] - a[1]
-    length = math.hypot(dx, dy)
+    length = math.sqrt(dx * dx + dy * dy)
     if length <= 0:
         raise ValueError("wall segment has zero length")
     ux, uy = dx / length, dy / length
@@ -93,7 +96,7 @@ def wall(a: tuple[float, float], b: tuple[float, float], thickness_m: float, hei
 def place(solid: Solid, pose: tuple[float, float, float]) -> tuple[np.ndarray, BaseGeometry]:
     """The solid's vertices (n, 3) and outline moved to pose (x_m, y_m, theta_rad)."""
     x, y, theta = pose
-    c, s = math.cos(theta), math.sin(theta)
+    c, s = detmath.cos(theta), detmath.sin(theta)
     v = solid.vertices
     out = np.empty_like(v)
     out[:, 0] = v[:, 0] * c - v[:, 1] * s + x
