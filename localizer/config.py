@@ -46,12 +46,12 @@ class LocalizerConfig:
     localized_dispersion_m: float = 0.02
     localized_grouped: float = 0.90
     localized_cycles: int = 10
-    group_similarity: float = 0.90
+    group_similarity: float = 0.95
     group_radius_m: float = 0.05
     noise_distance: float = 0.10
     noise_turn: float = 0.10
-    noise_xy_m: float = 0.0005
-    noise_theta_rad: float = 0.002
+    noise_xy_m: float = 0.0003
+    noise_theta_rad: float = 0.0015
     model: str = "table"
     table_cell_m: float = 0.01
     table_n_theta: int = 360

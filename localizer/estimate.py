@@ -10,13 +10,14 @@ import numpy as np
 class LocalizedRule:
     """Thesis §7.1.1: localized when probability > probability, dispersion < dispersion_m and grouped share
     >= grouped held for more than `cycles` cycles in a row. group_similarity / group_radius_m define
-    the group (see `dispersion`)."""
+    the group (see `dispersion`); the thesis gives no value for the group's similarity threshold, we
+    use its distance filter's 95 %."""
 
     probability: float = 0.90
     dispersion_m: float = 0.02
     grouped: float = 0.90
     cycles: int = 10
-    group_similarity: float = 0.90
+    group_similarity: float = 0.95
     group_radius_m: float = 0.05
 
     def holds(self, probability: float, dispersion_m: float, grouped: float) -> bool:

@@ -23,8 +23,8 @@ class Kinematics:
     rear_axle_x_m: float = 0.0
     noise_distance: float = 0.10
     noise_turn: float = 0.10
-    noise_xy_m: float = 0.0005
-    noise_theta_rad: float = 0.002
+    noise_xy_m: float = 0.0003
+    noise_theta_rad: float = 0.0015
 
 
 def move(particles: np.ndarray, encoders: Mapping[str, float], dt_s: float, kin: Kinematics, rng: Any) -> np.ndarray:

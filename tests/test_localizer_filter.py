@@ -62,11 +62,11 @@ def drive(mcl, robot, cycles, on_cycle=None):
 def test_dispersion_and_grouped_share_on_a_hand_made_set():
     rule = LocalizedRule()
     xy = np.array([[1.0, 1.0], [1.01, 1.0], [1.0, 1.03], [2.0, 2.0]])
-    sim = np.array([0.99, 0.95, 0.92, 0.5])          # the far one is below the group similarity
+    sim = np.array([0.99, 0.97, 0.96, 0.5])          # the far one is below the group similarity (95 %)
     spread, grouped = dispersion(xy, sim, 0, rule)
     assert spread == pytest.approx((0 + 0.01 + 0.03) / 3)
     assert grouped == pytest.approx(3 / 4)           # three within 5 cm of the best
-    sim[3] = 0.95                                    # now the far one counts in the dispersion
+    sim[3] = 0.96                                    # now the far one counts in the dispersion
     spread, grouped = dispersion(xy, sim, 0, rule)
     assert spread == pytest.approx((0 + 0.01 + 0.03 + math.sqrt(2)) / 4)
 
