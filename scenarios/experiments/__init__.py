@@ -1,0 +1,243 @@
+"""The thesis's localizer experiments (§7.1) run on our stack and printed beside its Tables 7.1–7.7.
+
+`simrob experiment NAME [--seeds N] [--jobs N] [--json] [--impl thesis|amcl] [--ticks N] [--png PATH]`
+with NAME one of localize-global, localize-local-pipca, relocalize, localize-dynamic, figure-7-4.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing
+import os
+import sys
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from scenarios.experiments import thesis
+from scenarios.experiments.runner import run_job
+
+#: Ten wrong initial poses for the relocalization runs (the thesis's Fig. 7.6 shows its own ten): one in
+#: each room and corridor of Trinity, facing various ways; the robot really starts at (1.15, 0.68).
+WRONG_POSES = [(0.45, 2.0, 0.0), (1.9, 2.1, math.pi), (2.15, 0.6, math.pi / 2), (0.45, 0.5, -math.pi / 2),
+               (0.45, 1.23, 0.0), (1.6, 1.5, math.pi), (1.15, 2.1, -math.pi / 2), (0.7, 1.8, math.pi / 2),
+               (2.2, 2.2, -math.pi / 2), (1.6, 0.4, 0.0)]
+
+
+def _fmt(v: Any, digits: int = 2) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.{digits}f}"
+    return str(v)
+
+
+def _mean(values: list) -> float | None:
+    vals = [v for v in values if v is not None]
+    return float(np.mean(vals)) if vals else None
+
+
+# --- experiment definitions: a list of jobs and a report ---------------------------------------------
+def jobs_global(args) -> list[dict]:
+    return [{"set": n, "scenario": "trinity", "seed": s, "ticks": args.ticks, "impl": args.impl,
+             "params": {"particles": n, "init": "uniform"}} for n in (100, 500, 1000) for s in range(1, args.seeds + 1)]
+
+
+def report_global(results: list[dict]) -> list[str]:
+    lines = []
+    for n in (100, 500, 1000):
+        rows = sorted((r for r in results if r["job"]["set"] == n), key=lambda r: r["job"]["seed"])
+        if not rows:
+            continue
+        lines.append(f"\nTables 7.1-7.3, {n} particles, Trinity, unknown start (ours | thesis)")
+        lines.append(f"{'seed':>4} {'cycles':>13} {'error cm':>19} {'std cm':>11} {'prob':>11} {'disp cm; grouped':>25}")
+        for r in rows:
+            m, s = r["metrics"], r["job"]["seed"]
+            t = thesis.GLOBAL[n][s - 1] if s <= 10 else None
+            lines.append(f"{s:>4} {_fmt(m['cycles_to_localize']):>6} | {_fmt(t and t[0]):>4} "
+                         f"{_fmt(m.get('error_mean_cm')):>8} | {_fmt(t and t[1]):>5} "
+                         f"{_fmt(m.get('error_std_cm')):>5} | {_fmt(t and t[2]):>4} "
+                         f"{_fmt(m.get('probability')):>4} | {_fmt(t and t[3]):>4} "
+                         f"{_fmt(m.get('dispersion_cm')):>5}; {_fmt(m.get('grouped')):>4} | "
+                         f"{_fmt(t and t[4]):>4}; {_fmt(t and t[5]):>4}")
+        ms = [r["metrics"] for r in rows]
+        ok = [m for m in ms if m["localized"]]
+        tm = thesis.GLOBAL_MEANS[n]
+        lines.append(f"mean {_fmt(_mean([m['cycles_to_localize'] for m in ok]), 1):>6} | {tm[0]:>7} "
+                     f"{_fmt(_mean([m['error_mean_cm'] for m in ok])):>5} | {tm[1]:>5} "
+                     f"{_fmt(_mean([m['error_std_cm'] for m in ok])):>5} | {tm[2]:>4} "
+                     f"{_fmt(_mean([m['probability'] for m in ok])):>4} | {tm[3]:>4} "
+                     f"{_fmt(_mean([m['dispersion_cm'] for m in ok])):>5}; {_fmt(_mean([m['grouped'] for m in ok])):>4} | "
+                     f"{tm[4]:>4}; {tm[5]:>4}")
+        lines.append(f"success {len(ok)}/{len(ms)} ({100 * len(ok) / len(ms):.0f} %) | thesis {100 * tm[6]:.0f} %; "
+                     f"relocalizations after localizing: {sum(m.get('relocalizations', 0) for m in ok)} | thesis 0")
+    return lines
+
+
+def jobs_pipca(args) -> list[dict]:
+    return [{"set": "pipca", "scenario": "pipca", "seed": s, "ticks": args.ticks, "impl": args.impl,
+             "params": {"particles": 100, "init": "known", "table_cell_m": 0.05, "table_n_theta": 180}}
+            for s in range(1, args.seeds + 1)]
+
+
+def _summary_lines(title: str, rows: list[dict], ref: dict) -> list[str]:
+    ms = [r["metrics"] for r in rows]
+    ok = [m for m in ms if m["localized"]]
+    vals = {"error_cm": _mean([m["error_all_mean_cm"] for m in ms]),
+            "probability": _mean([m.get("probability") for m in ok]),
+            "dispersion_cm": _mean([m.get("dispersion_cm") for m in ok]),
+            "grouped": _mean([m.get("grouped") for m in ok]),
+            "relocalizations": _mean([m.get("relocalizations") for m in ok]),
+            "cycles_localized": _mean([m["cycles_localized"] for m in ms])}
+    lines = [f"\n{title} ({len(ms)} runs; ours | thesis)"]
+    for k, v in vals.items():
+        lines.append(f"  {k:<17} {_fmt(v):>9} | {ref[k]}")
+    lines.append(f"  {'max error cm':<17} {_fmt(max(m['error_all_max_cm'] for m in ms)):>9} | -")
+    return lines
+
+
+def report_pipca(results: list[dict]) -> list[str]:
+    return _summary_lines("PIPCA, known start, 100 particles", results, thesis.LOCAL_PIPCA)
+
+
+def jobs_relocalize(args) -> list[dict]:
+    return [{"set": n, "scenario": "trinity", "seed": 1, "pose": i + 1, "ticks": args.ticks, "impl": args.impl,
+             "params": {"particles": n, "init": "known", "init_pose": list(WRONG_POSES[i]), "init_probability": 0.99}}
+            for n in (100, 500, 1000) for i in range(min(args.seeds, len(WRONG_POSES)))]
+
+
+def report_relocalize(results: list[dict]) -> list[str]:
+    lines = ["\nTable 7.4, cycles to relocalize from a wrong pose believed at 99 % (ours | thesis)",
+             f"{'pose':>4} " + " ".join(f"{str(n) + ' particles':>21}" for n in (100, 500, 1000))]
+    by = {(r["job"]["set"], r["job"]["pose"]): r["metrics"] for r in results}
+    poses = sorted({r["job"]["pose"] for r in results})
+    for p in poses:
+        cells = []
+        for n in (100, 500, 1000):
+            m = by.get((n, p))
+            cells.append(f"{_fmt(m and m['cycles_to_correct']):>10} | {thesis.RELOCALIZE[n][p - 1]:>8}")
+        lines.append(f"{p:>4} " + " ".join(cells))
+    cells = []
+    for n in (100, 500, 1000):
+        vals = [by[(n, p)]["cycles_to_correct"] for p in poses if (n, p) in by]
+        ok = [v for v in vals if v is not None]
+        cells.append(f"{_fmt(_mean(ok), 1):>10} | {thesis.RELOCALIZE_MEANS[n]:>8}")
+        cells[-1] += f" ({len(ok)}/{len(vals)})"
+    lines.append("mean " + " ".join(cells))
+    return lines
+
+
+def jobs_dynamic(args) -> list[dict]:
+    jobs = [{"set": level, "scenario": f"trinity_dynamic{level}", "seed": s, "ticks": args.ticks, "impl": args.impl,
+             "params": {"particles": 500, "init": "uniform"}} for level in (1, 2, 3) for s in range(1, args.seeds + 1)]
+    jobs += [{"set": "3-known", "scenario": "trinity_dynamic3", "seed": s, "ticks": args.ticks, "impl": args.impl,
+              "params": {"particles": 500, "init": "known"}} for s in range(1, args.seeds + 1)]
+    return jobs
+
+
+def report_dynamic(results: list[dict]) -> list[str]:
+    lines = []
+    for level in (1, 2, 3):
+        rows = sorted((r for r in results if r["job"]["set"] == level), key=lambda r: r["job"]["seed"])
+        if not rows:
+            continue
+        lines.append(f"\nTable 7.{4 + level}, dynamic level {level}, 500 particles (ours | thesis)")
+        lines.append(f"{'seed':>4} {'cycles to localize':>20} {'relocalizations':>16} {'cycles localized':>18} "
+                     f"{'filtered':>13}")
+        for r in rows:
+            m, s = r["metrics"], r["job"]["seed"]
+            t = thesis.DYNAMIC[level][s - 1] if s <= 10 else None
+            lines.append(f"{s:>4} {_fmt(m['cycles_to_localize']):>11} | {_fmt(t and t[0]):>6} "
+                         f"{_fmt(m.get('relocalizations')):>7} | {_fmt(t and t[1]):>6} "
+                         f"{m['cycles_localized']:>9} | {_fmt(t and t[2]):>6} "
+                         f"{_fmt(m['filtered_mean']):>5} | {_fmt(t and t[3]):>5}")
+        ms = [r["metrics"] for r in rows]
+        ok = [m for m in ms if m["localized"]]
+        tm = thesis.DYNAMIC_MEANS[level]
+        lines.append(f"mean {_fmt(_mean([m['cycles_to_localize'] for m in ok]), 1):>11} | {tm[0]:>6} "
+                     f"{_fmt(_mean([m.get('relocalizations') for m in ok])):>7} | {tm[1]:>6} "
+                     f"{_fmt(_mean([m['cycles_localized'] for m in ok]), 1):>9} | {tm[2]:>6} "
+                     f"{_fmt(_mean([m['filtered_mean'] for m in ms])):>5} | {tm[3]:>5}")
+        lines.append(f"success {len(ok)}/{len(ms)} | thesis {100 * tm[4]:.0f} %; real error after localizing "
+                     f"{_fmt(_mean([m.get('error_mean_cm') for m in ok]))} cm")
+    rows = [r for r in results if r["job"]["set"] == "3-known"]
+    if rows:
+        lines += _summary_lines("Level 3 with a known start (4 cm, 4 degrees), 500 particles", rows,
+                                thesis.DYNAMIC3_KNOWN)
+    return lines
+
+
+def jobs_figure(args) -> list[dict]:
+    return [{"set": "fig", "scenario": "trinity", "seed": 1, "ticks": args.ticks or 500, "impl": args.impl,
+             "params": {"particles": 500, "init": "uniform"}, "series": True}]
+
+
+def report_figure(results: list[dict]) -> list[str]:
+    m = results[0]["metrics"]
+    return [f"\nFig. 7.4: 500 particles, {m['cycles']} cycles: localized from cycle {_fmt(m['cycles_to_localize'])} "
+            f"(thesis: 346)"]
+
+
+EXPERIMENTS: dict[str, tuple[Callable, Callable]] = {
+    "localize-global": (jobs_global, report_global),
+    "localize-local-pipca": (jobs_pipca, report_pipca),
+    "relocalize": (jobs_relocalize, report_relocalize),
+    "localize-dynamic": (jobs_dynamic, report_dynamic),
+    "figure-7-4": (jobs_figure, report_figure),
+}
+
+
+def run_all(jobs: list[dict], n_jobs: int, progress: bool = True) -> list[dict]:
+    """Run jobs (in a process pool when n_jobs > 1) with a rich progress bar; results in job order."""
+    from rich.progress import Progress
+    results: list[dict | None] = [None] * len(jobs)
+    indexed = list(enumerate(jobs))
+    with Progress(disable=not progress, transient=False) as bar:
+        task = bar.add_task("runs", total=len(jobs))
+        if n_jobs > 1:
+            with multiprocessing.get_context("fork").Pool(n_jobs) as pool:
+                for i, result in pool.imap_unordered(_indexed_run, indexed):
+                    results[i] = result
+                    bar.advance(task)
+        else:
+            for i, job in indexed:
+                results[i] = run_job(job)
+                bar.advance(task)
+    return [r for r in results if r is not None]
+
+
+def _indexed_run(item: tuple[int, dict]) -> tuple[int, dict]:
+    return item[0], run_job(item[1])
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="simrob experiment", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("name", choices=sorted(EXPERIMENTS))
+    parser.add_argument("--seeds", type=int, default=10, help="runs per set (seeds 1..N; poses for relocalize)")
+    parser.add_argument("--jobs", type=int, default=1, help="parallel processes")
+    parser.add_argument("--json", action="store_true", help="print every run's metrics as JSON")
+    parser.add_argument("--impl", choices=("thesis", "amcl"), default="thesis")
+    parser.add_argument("--ticks", type=int, default=None, help="override the run length")
+    parser.add_argument("--png", type=Path, default=None, help="where figure-7-4 writes its PNG")
+    args = parser.parse_args(argv)
+    if args.seeds < 1 or args.jobs < 1:
+        parser.error("--seeds and --jobs must be at least 1")
+    make_jobs, report = EXPERIMENTS[args.name]
+    jobs = make_jobs(args)
+    results = run_all(jobs, args.jobs, progress=not args.json and sys.stderr.isatty())
+    if args.json:
+        print(json.dumps([{"job": r["job"], "metrics": r["metrics"]} for r in results], indent=2))
+    else:
+        print(f"experiment {args.name}, implementation {args.impl}")
+        print("\n".join(report(results)))
+    if args.name == "figure-7-4":
+        from scenarios.experiments.plot import figure_7_4
+        path = args.png or Path(os.getcwd()) / "runs" / "experiments" / f"figure-7-4-{args.impl}.png"
+        figure_7_4(results[0]["series"], math.hypot(2.48, 2.48), path,
+                   f"Trinity, 500 particles, {args.impl}: real error and particle probability per cycle")
+        if not args.json:
+            print(f"PNG: {path}")
+    return 0
