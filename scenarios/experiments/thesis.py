@@ -27,7 +27,7 @@ LOCAL_PIPCA = {"error_cm": 2.13, "probability": 0.94, "dispersion_cm": 2.83, "gr
 RELOCALIZE = {100: [1302, 585, 990, 1506, 2184, 1457, 991, 2645, 1663, 277],
               500: [470, 1176, 1388, 313, 639, 583, 419, 1307, 360, 461],
               1000: [482, 600, 560, 282, 366, 582, 982, 494, 502, 968]}
-RELOCALIZE_MEANS = {100: 1370.0, 500: 761.6, 1000: 681.8}
+RELOCALIZE_MEANS = {100: 1370.0, 500: 761.6, 1000: 681.8}   # as printed; the rows average 1360, 711.6, 581.8
 
 # Tables 7.5-7.7, 500 particles: (cycles to localize, relocalizations, cycles localized, mean filtered sensors)
 DYNAMIC = {
