@@ -9,6 +9,19 @@ import math
 from bus import detmath
 
 Pose = tuple[float, float, float]
+_TRIG_CACHE: dict[float, tuple[float, float]] = {}
+_TRIG_CACHE_SIZE = 16
+
+
+def trig(theta_rad: float) -> tuple[float, float]:
+    """(cos, sin) of a scalar angle through bus.detmath, remembering the last few angles (a tick
+    asks for the same headings several times)."""
+    hit = _TRIG_CACHE.get(theta_rad)
+    if hit is None:
+        if len(_TRIG_CACHE) >= _TRIG_CACHE_SIZE:
+            _TRIG_CACHE.pop(next(iter(_TRIG_CACHE)))
+        hit = _TRIG_CACHE[theta_rad] = (float(detmath.cos(theta_rad)), float(detmath.sin(theta_rad)))
+    return hit
 
 
 def wrap(theta_rad: float) -> float:
@@ -24,17 +37,20 @@ def arc(pose: Pose, speed_mps: float, yaw_rate_radps: float, t_s: float) -> Pose
     """
     x, y, th = pose
     if yaw_rate_radps == 0.0:
-        return (x + speed_mps * t_s * detmath.cos(th), y + speed_mps * t_s * detmath.sin(th), th)
+        c, s = trig(th)
+        return (x + speed_mps * t_s * c, y + speed_mps * t_s * s, th)
     r = speed_mps / yaw_rate_radps
-    th1 = th + yaw_rate_radps * t_s
-    return (x + r * (detmath.sin(th1) - detmath.sin(th)), y - r * (detmath.cos(th1) - detmath.cos(th)), wrap(th1))
+    th1 = wrap(th + yaw_rate_radps * t_s)
+    (c0, s0), (c1, s1) = trig(th), trig(th1)
+    return (x + r * (s1 - s0), y - r * (c1 - c0), th1)
 
 
 def ackermann_rates(speed_mps: float, steer_rad: float, wheelbase_m: float) -> tuple[float, float]:
     """(speed, yaw rate) of the rear-axle point: turning radius r = wheelbase / tan(steer) (thesis eq. 5.2)."""
     if steer_rad == 0.0:
         return speed_mps, 0.0
-    return speed_mps, speed_mps * (detmath.sin(steer_rad) / detmath.cos(steer_rad)) / wheelbase_m
+    c, s = trig(steer_rad)
+    return speed_mps, speed_mps * (s / c) / wheelbase_m
 
 
 def differential_rates(left_mps: float, right_mps: float, axle_m: float) -> tuple[float, float]:

@@ -49,7 +49,6 @@ from typing import Any
 import numpy as np
 from shapely.geometry import Polygon
 
-from bus import detmath
 from bus.errors import ScenarioError
 from bus.participant import Context, Participant
 from scenarios.robot import RobotConfig, robot_config
@@ -100,7 +99,7 @@ def build_environment(config: WorldConfig, robot: RobotConfig) -> tuple[Environm
 def footprint_at(robot: RobotConfig, pose: tuple[float, float, float]) -> Polygon:
     """The robot's footprint polygon in the world at pose."""
     x, y, th = pose
-    c, s = detmath.cos(th), detmath.sin(th)
+    c, s = kinematics.trig(th)
     return Polygon([(x + c * px - s * py, y + s * px + c * py) for px, py in robot.footprint()])
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from bus import detmath
+from world.kinematics import trig
 
 from scenarios.robot import RangeSensorConfig
 
@@ -32,7 +33,7 @@ class RangeModel:
         """Ray origins and unit directions (n_rays, 3) in the world for the robot at pose, from n_rays
         uniforms in [0, 1)."""
         x, y, th = pose
-        c, s = detmath.cos(th), detmath.sin(th)
+        c, s = trig(th)
         i = self.ray_sensor
         ox = x + c * self.x_m[i] - s * self.y_m[i]
         oy = y + s * self.x_m[i] + c * self.y_m[i]
