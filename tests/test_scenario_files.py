@@ -204,3 +204,9 @@ def test_scripted_driver_params(tmp_path):
         "speed_mps = 0.1\nscript", "script"))
     err = error_of(path)
     assert err.field == "roles.vital.script[0].for_s" and "one tick" in err.problem
+
+
+def test_generator_reproduces_the_committed_files(tmp_path):
+    for path in floorplans.write_all(tmp_path):
+        committed = SCENARIOS_DIR / path.relative_to(tmp_path)
+        assert path.read_bytes() == committed.read_bytes(), f"{committed}: run python -m world.floorplans"
