@@ -64,6 +64,7 @@ class Conductor:
         self.steps: dict[str, int] = {}
         self.missing_since: float | None = None
         self._regrant_armed = False
+        self.dropped = 0
 
     # -- wiring -----------------------------------------------------------------------------------------------
     def start(self) -> None:
@@ -80,6 +81,7 @@ class Conductor:
         try:
             envelope = Envelope.decode(bytes(payload))
         except CodecError:
+            self.dropped += 1
             return
         if envelope.owner == role:
             self.checkpoints[role] = bytes(payload)
@@ -130,8 +132,10 @@ class Conductor:
         try:
             done = Done.decode(bytes(payload))
         except CodecError:
+            self.dropped += 1
             return
         if done.role != role:
+            self.dropped += 1
             return
         if done.is_hello:
             self._on_hello(done)
@@ -214,7 +218,8 @@ class Conductor:
         summary = RunSummary(
             fingerprint=self.fingerprint.hex(), ticks=self.ticks,
             last_tick=prev, sim_s=self.end_tick * self.dt_s,
-            dropped=sum(d for d, _ in self.counters.values()), forged=sum(f for _, f in self.counters.values()),
+            dropped=self.dropped + sum(d for d, _ in self.counters.values()),
+            forged=sum(f for _, f in self.counters.values()),
             pauses=self.pauses, steps=dict(sorted(self.steps.items())),
             error=None if error is None else str(error))
         if self.on_finish is not None:

@@ -57,10 +57,11 @@ class ObserverSink:
 
 def run_scenario(scenario: Scenario, observer: Observer | None = None, sinks: list[TickSink] | None = None,
                  run_id: str = "inproc", impl_overrides: dict[str, str] | None = None,
-                 on_tick: Callable[[int, Any], None] | None = None) -> RunResult:
+                 on_tick: Callable[[int, Any], None] | None = None, hub: InprocHub | None = None) -> RunResult:
     """Run `scenario` to its end in this process. `observer(tick, writes)` sees every tick's decoded writes;
-    `sinks` (e.g. an MCAP writer) get every tick as it closes. Raises SimulationError when the run fails."""
-    hub = InprocHub()
+    `sinks` (e.g. an MCAP writer) get every tick as it closes; `hub` lets a test put on the bus too.
+    Raises SimulationError when the run fails."""
+    hub = hub or InprocHub()
     keys = RunKeys(run_id)
     all_sinks = list(sinks or []) + ([ObserverSink(observer)] if observer else [])
     required = list(scenario.role_names) + ([RECORDER] if all_sinks else [])
@@ -89,5 +90,8 @@ def run_scenario(scenario: Scenario, observer: Observer | None = None, sinks: li
         recorder.close()
     if summary.error:
         raise SimulationError("conductor", summary.last_tick, None, summary.error)
-    return RunResult(summary.fingerprint, summary.ticks, summary.sim_s, wall_s, summary.dropped, summary.forged,
+    replicas = [node.replica for node in nodes] + ([recorder.replica] if recorder else [])
+    dropped = conductor.dropped + sum(r.dropped for r in replicas)  # exact: every component is here
+    forged = sum(r.forged for r in replicas)
+    return RunResult(summary.fingerprint, summary.ticks, summary.sim_s, wall_s, dropped, forged,
                      "inproc", run_id, summary)

@@ -24,8 +24,9 @@ def _cli(*args: str) -> list[str]:
 class LocalStack:
     """The processes of one run on this machine: router, roles, recorder. Stops them all on exit."""
 
-    def __init__(self, scenario: Scenario, run_dir: Path, run_id: str, record: bool, port: int | None = None):
-        self.scenario, self.run_dir, self.run_id, self.record = scenario, run_dir, run_id, record
+    def __init__(self, scenario: Scenario, run_dir: Path, run_id: str, record: bool, port: int | None = None,
+                 acl: bool = True):
+        self.scenario, self.run_dir, self.run_id, self.record, self.acl = scenario, run_dir, run_id, record, acl
         self.port = port or free_port()
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
         self.secrets = run_dir / "secrets" / "credentials.txt"
@@ -48,7 +49,7 @@ class LocalStack:
         roles = list(self.scenario.role_names)
         Credentials.generate(roles + [RECORDER, OPERATOR, ROUTER_USER]).write(self.secrets)
         self._spawn("router", ["router", *self.common(), "--listen", self.endpoint,
-                               "--credentials", str(self.secrets)])
+                               "--credentials", str(self.secrets)] + ([] if self.acl else ["--no-acl"]))
         if not wait_for_port("127.0.0.1", self.port, 20.0):
             raise SimulationError("router", None, self.endpoint, "the router did not start listening within 20 s; "
                                   f"see {self.logs / 'router.log'}")

@@ -4,7 +4,7 @@ from __future__ import annotations
 import zenoh
 
 from bus.loop import EventLoop
-from bus.transport import AliveCallback, QueryHandler, RepliesCallback, SampleCallback
+from bus.transport import AliveCallback, QueryHandler, RepliesCallback, SampleCallback, keyexpr_matches
 
 QUERY_TIMEOUT_S = 2.0
 
@@ -57,7 +57,8 @@ class ZenohTransport:
             def answer() -> None:
                 try:
                     for key, payload in handler(selector):
-                        query.reply(key, payload)
+                        if keyexpr_matches(selector, key):
+                            query.reply(key, payload)
                 finally:
                     query.drop()
             loop.post(answer)

@@ -1,0 +1,36 @@
+"""Shared helpers of the test suite: scenario files written on the fly, the CLI as a subprocess."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def run_cli(*args: str, env: dict | None = None, timeout: float = 180, cwd: Path | None = None):
+    """Run `simrob ARGS` in a subprocess; returns the CompletedProcess (text)."""
+    full_env = dict(os.environ)
+    full_env.update(env or {})
+    return subprocess.run([sys.executable, "-m", "scenarios.cli", *args], capture_output=True, text=True,
+                          env=full_env, timeout=timeout, cwd=cwd or REPO)
+
+
+def last_json(stdout: str) -> dict:
+    """The JSON object on the last line of a command's output."""
+    return json.loads(stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture
+def write_scenario(tmp_path):
+    """write_scenario(toml_text, name="s.toml") -> Path of a scenario file in a temporary folder."""
+    def write(text: str, name: str = "scenario.toml") -> Path:
+        path = tmp_path / name
+        path.write_text(textwrap.dedent(text))
+        return path
+    return write

@@ -1,0 +1,87 @@
+"""A role killed with SIGKILL mid-run and started again: the run pauses, resumes, ends unchanged.
+
+    conductor --grant--> alpha (SIGKILL at tick 120, restarted) ... run goes on from its checkpoint
+"""
+import os
+import signal
+import time
+
+import pytest
+
+from bus.errors import SimulationError
+from bus.inproc import run_scenario
+from bus.launcher import LocalStack, run_zenoh
+from bus.process import run_conductor
+from scenarios.loader import load_scenario
+
+
+@pytest.fixture(scope="module")
+def counters():
+    return load_scenario("counters").with_overrides(ticks=300)
+
+
+@pytest.mark.parametrize("victim", ["alpha", "gamma", "recorder"])
+def test_sigkill_and_restart_resumes_with_the_same_fingerprint(counters, tmp_path, victim):
+    expected = run_scenario(counters).fingerprint
+    stack = LocalStack(counters, tmp_path, f"kill-{victim}", record=True)
+    killed = []
+
+    def on_tick(tick, _grant):
+        if tick == 120 and not killed:
+            process = stack.processes[victim]
+            os.kill(process.pid, signal.SIGKILL)
+            process.wait()
+            killed.append(time.monotonic())
+            stack.start_role(victim)
+
+    try:
+        stack.start_router()
+        stack.start_roles()
+        summary = run_conductor(counters, stack.endpoint, stack.run_id, stack.secrets, True, 30.0,
+                                on_tick=on_tick)
+    finally:
+        stack.stop()
+    assert killed, "the victim was never killed"
+    assert summary.error is None
+    assert summary.pauses >= 1
+    assert summary.fingerprint == expected
+    assert stack.failed_roles() == {}
+    from recorder.reader import RunReader
+    reader = RunReader(tmp_path, quiet=True)
+    assert [record.tick for record in reader.ticks()] == list(range(300))
+    assert reader.fingerprint.hex() == expected
+
+
+def test_a_role_that_never_shows_up_is_named_after_the_timeout(counters, tmp_path):
+    stack = LocalStack(counters, tmp_path, "missing", record=False)
+    try:
+        stack.start_router()
+        for role in counters.role_names:
+            if role != "gamma":
+                stack.start_role(role)
+        started = time.monotonic()
+        summary = run_conductor(counters, stack.endpoint, stack.run_id, stack.secrets, False, 2.0)
+        waited = time.monotonic() - started
+    finally:
+        stack.stop()
+    assert summary.error is not None and "gamma" in summary.error and "never showed up" in summary.error
+    assert waited >= 2.0
+    assert all(p.poll() is not None for p in stack.processes.values())
+
+
+def test_a_control_role_reading_ground_truth_fails_to_start_and_the_run_names_it(tmp_path, write_scenario):
+    path = write_scenario("""
+        [run]
+        name = "broken"
+        seed = 1
+        dt_s = 0.1
+        ticks = 10
+        [roles.alpha]
+        impl = "scenarios.counters.roles:Counter"
+        [roles.localizer]
+        impl = "scenarios.counters.roles:Counter"
+        reads = ["world/truth"]
+    """)
+    scenario = load_scenario(path)
+    with pytest.raises(SimulationError, match="localizer"):
+        run_zenoh(scenario, tmp_path / "run", "broken", record=False, missing_timeout_s=3.0)

@@ -1,0 +1,42 @@
+"""Determinism contract of the runtime: record A == record B; in-process == Zenoh; another seed differs.
+
+    router <- alpha, beta, gamma, delta, director, recorder (one process each) <- conductor (here)
+"""
+import pytest
+
+from bus.inproc import run_scenario
+from bus.launcher import run_zenoh
+from scenarios.loader import load_scenario
+from tests.conftest import last_json, run_cli
+
+
+@pytest.fixture(scope="module")
+def counters():
+    return load_scenario("counters")
+
+
+def test_same_seed_same_fingerprint_in_process(counters):
+    assert run_scenario(counters).fingerprint == run_scenario(counters).fingerprint
+
+
+def test_another_seed_gives_another_fingerprint(counters):
+    assert run_scenario(counters).fingerprint != run_scenario(counters.with_overrides(seed=2)).fingerprint
+
+
+def test_zenoh_twice_equals_in_process_and_recordings_are_identical(counters, tmp_path):
+    expected = run_scenario(counters).fingerprint
+    first = run_zenoh(counters, tmp_path / "a", "det-a", record=True)
+    second = run_zenoh(counters, tmp_path / "b", "det-a", record=True)
+    assert first.fingerprint == second.fingerprint == expected
+    assert first.dropped == first.forged == 0
+    assert first.summary.steps == {"alpha": 200, "beta": 100, "delta": 67, "director": 2, "gamma": 100}
+    assert (tmp_path / "a" / "run.mcap").read_bytes() == (tmp_path / "b" / "run.mcap").read_bytes()
+
+
+def test_same_fingerprint_with_numpy_simd_kernels_disabled(counters):
+    """numpy dispatches SIMD kernels per CPU (DESIGN §6): every participant runs with some disabled."""
+    plain = last_json(run_cli("run", "counters", "--no-record", "--json").stdout)
+    limited = run_cli("run", "counters", "--no-record", "--json",
+                      env={"NPY_DISABLE_CPU_FEATURES": "AVX512_ICL AVX512_SPR X86_V4"})
+    assert limited.returncode == 0, limited.stderr
+    assert last_json(limited.stdout)["fingerprint"] == plain["fingerprint"] == run_scenario(counters).fingerprint
