@@ -96,14 +96,16 @@ class _Segment:
             size = os.fstat(handle.fileno()).st_size
             magic = handle.read(8)
             if len(magic) < 8 and MAGIC.startswith(magic):
-                raise self._fail("is cut off before its MCAP header", "the run recorded nothing; record it again")
+                self.cut = f"cut off at byte {len(magic)}, inside its MCAP magic"
+                return
             if magic != MAGIC:
                 raise self._fail("is not an MCAP file (bad magic bytes)", "give a run folder or a run.mcap file")
             offset, crc = 8, zlib.crc32(MAGIC)
             while True:
                 head = handle.read(9)
                 if len(head) < 9:
-                    self.cut = f"cut off at byte {offset} of {size}"
+                    self.cut = (f"ends at byte {size} without its footer (its recorder stopped before closing it)"
+                                if offset == size else f"cut off inside a record header at byte {offset} of {size}")
                     return
                 opcode, length = struct.unpack("<BQ", head)
                 if offset + 9 + length > size:
@@ -136,6 +138,9 @@ class _Segment:
                     if record.data_section_crc and record.data_section_crc != crc_before:
                         raise self._fail("fails its data section CRC (the file is corrupt)", "record the run again")
                 elif isinstance(record, Footer):
+                    if handle.read(8) != MAGIC:
+                        self.cut = "cut off inside its closing magic bytes"
+                        return
                     self.closed = True
                     return
                 elif isinstance(record, Chunk):
@@ -262,6 +267,10 @@ class RunReader:
 
     def _check_segment(self, number: int, segment: _Segment) -> None:
         if RUN_METADATA not in segment.metadata:
+            if segment.cut and number > 0:
+                self._warn(f"{segment.path}: {segment.cut}, before its run metadata (a restarted recorder "
+                           "that died at once); left out")
+                return
             if segment.cut:
                 raise segment._fail(f"is {segment.cut}, before its run metadata", "the run recorded nothing")
             raise segment._fail("is an MCAP file without simrob run metadata", "give a recording made by `simrob run`")

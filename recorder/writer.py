@@ -137,6 +137,7 @@ class RunWriter:
         self._channels: dict[str, int] = {}
         for topic in FIXED_TOPICS:
             self._channel(topic, {})
+        self._mcap.flush()  # header, metadata and attachments reach the OS before the first tick
         self._write_sidecar({"status": "recording"})
 
     @classmethod

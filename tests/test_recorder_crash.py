@@ -1,6 +1,6 @@
 """Crash safety: a SIGKILLed recorder, a file cut at any byte, and restarted segments read as one run.
 
-    ticks 0..N-1 --flush--> run.mcap  ~~SIGKILL~~  RunReader: ticks 0..N-1, warning "cut off"
+    ticks 0..N-1 --flush--> run.mcap  ~~SIGKILL~~  RunReader: ticks 0..N-1, warning "without its footer"
     run.mcap (0..k) + run.001.mcap (k+1..) --RunReader--> one recording, same chain as an uncut run
 """
 from __future__ import annotations
@@ -59,7 +59,7 @@ def assert_prefix_of_synthetic(reader: RunReader, particles: int = 50) -> int:
 
 def test_killed_while_waiting_keeps_every_flushed_tick(tmp_path):
     kill_writer(tmp_path, flushed=40, keep_going=False)
-    with pytest.warns(RecordingWarning, match="cut off"):
+    with pytest.warns(RecordingWarning, match="without its footer"):
         reader = RunReader(tmp_path / "run")
     assert assert_prefix_of_synthetic(reader) == 40
     assert reader.last_tick == 39 and not reader.complete and reader.summary is None
@@ -85,7 +85,7 @@ def closed_run(tmp_path):
 
 def test_a_file_cut_anywhere_reads_to_its_last_complete_chunk(tmp_path, closed_run):
     _, data = closed_run
-    offsets = sorted(int(x) for x in np.random.default_rng(5).integers(2000, len(data), 40))
+    offsets = sorted(int(x) for x in np.random.default_rng(5).integers(2000, len(data), 40)) + [len(data) - 3]
     counts = []
     for number, offset in enumerate(offsets):
         folder = tmp_path / f"cut{number}"
@@ -93,7 +93,7 @@ def test_a_file_cut_anywhere_reads_to_its_last_complete_chunk(tmp_path, closed_r
         (folder / "run.mcap").write_bytes(data[:offset])
         reader = RunReader(folder, quiet=True)
         counts.append(assert_prefix_of_synthetic(reader))
-        assert any("cut off" in w for w in reader.warnings) or reader.last_tick == 24
+        assert any("cut off" in w or "without its footer" in w for w in reader.warnings)
     assert counts == sorted(counts) and counts[0] < counts[-1]
     assert counts[-1] >= 24
 
@@ -104,6 +104,23 @@ def test_a_file_cut_before_its_metadata_is_an_error(tmp_path, closed_run):
         (tmp_path / "run.mcap").write_bytes(data[:offset])
         with pytest.raises(RecordingError, match="run.mcap"):
             RunReader(tmp_path / "run.mcap", quiet=True)
+
+
+def test_a_later_segment_cut_before_its_metadata_is_left_out(tmp_path, closed_run):
+    _, data = closed_run
+    (tmp_path / "run.mcap").write_bytes(data)
+    for offset in (0, 5, 40):
+        (tmp_path / "run.001.mcap").write_bytes(data[:offset])
+        with pytest.warns(RecordingWarning, match="run.001.mcap.*left out"):
+            reader = RunReader(tmp_path)
+        assert reader.last_tick == 24 and assert_prefix_of_synthetic(reader) == 25
+
+
+def test_a_new_segment_is_readable_before_its_first_tick(tmp_path, closed_run):
+    scenario, _ = closed_run
+    RunWriter(tmp_path / "run.mcap", scenario, "cut", ["world"])  # never flushed, never closed
+    reader = RunReader(tmp_path, quiet=True)
+    assert reader.last_tick is None and reader.metadata["run_id"] == "cut" and "scenario.toml" in reader.attachments
 
 
 def test_a_resumed_recorder_continues_in_a_new_segment(tmp_path, closed_run):
