@@ -205,3 +205,42 @@ def test_a_segment_of_another_run_is_refused(tmp_path, closed_run):
     other.close({})
     with pytest.raises(RecordingError, match="belongs to run 'other-run'"):
         RunReader(run)
+
+
+def test_a_recorder_process_killed_mid_run_over_zenoh_leaves_every_tick(tmp_path):
+    """counters over a local Zenoh router; the recorder process is SIGKILLed when tick 80 closes and
+    started again: the run pauses, the new recorder continues in run.001.mcap, nothing is missing."""
+    launcher = pytest.importorskip("bus.launcher")
+    from bus.conductor import RECORDER
+    from bus.inproc import run_scenario
+    from bus.process import run_conductor
+    from recorder.replay import replay
+    from scenarios.loader import load_scenario
+
+    scenario = load_scenario("counters")
+    stack = launcher.LocalStack(scenario, tmp_path, "counters-crash", True)
+    killed = []
+
+    def on_tick(tick, _grant):
+        if tick == 80 and not killed:
+            process = stack.processes[RECORDER]
+            os.kill(process.pid, signal.SIGKILL)
+            process.wait()
+            killed.append(tick)
+            stack.start_role(RECORDER)
+
+    try:
+        stack.start_router()
+        stack.start_roles()
+        summary = run_conductor(scenario, stack.endpoint, "counters-crash", stack.secrets, True, 60.0,
+                                on_tick=on_tick)
+    finally:
+        stack.stop()
+    assert killed == [80] and summary.error is None
+    with pytest.warns(RecordingWarning, match="run.mcap: ends at byte"):
+        reader = RunReader(tmp_path)
+    assert [p.name for p in reader.segments] == ["run.mcap", "run.001.mcap"] and reader.complete
+    assert [t.tick for t in reader.ticks()] == list(range(scenario.ticks))
+    expected = run_scenario(scenario).fingerprint
+    assert reader.fingerprint.hex() == summary.fingerprint == expected
+    assert replay(tmp_path, live=["gamma"]).equal
