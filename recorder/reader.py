@@ -312,6 +312,13 @@ class RunReader:
                 if isinstance(item, TickRecord) and item.tick > after:
                     yield item
 
+    def series(self, key: str) -> Iterator[tuple[int, int, Any]]:
+        """(tick, sim_ns, decoded value) of every recorded write of `key` ('role/entry'), in tick order."""
+        for record in self.ticks():
+            for written, data in record.writes:
+                if written == key:
+                    yield record.tick, record.sim_ns, Envelope.decode(data).v
+
     def events(self) -> list[EventRecord]:
         """Swap and fault events in recorded order, each once across segments."""
         found, seen = [], set()

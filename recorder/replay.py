@@ -34,7 +34,8 @@ class Divergence:
 class ReplayResult:
     """fingerprint: hex chain after the last replayed tick; recorded_fingerprint: the recording's at that
     tick; equal: no divergence and equal chains; differing: {key: ticks at which it differed};
-    max_abs_difference: {key: largest difference of a numeric leaf} for keys whose values kept their shape."""
+    max_abs_difference: {key or key.field: largest difference of a numeric leaf over the differing
+    ticks}, for keys (and top-level fields of dict values) whose values kept their shape."""
 
     fingerprint: str
     recorded_fingerprint: str
@@ -110,6 +111,11 @@ class _Comparer:
         changed = sorted(recorded ^ replayed)
         return changed[0] if changed else "conductor"
 
+    def _difference(self, name: str, was: Any, now: Any) -> None:
+        difference = max_abs_difference(was, now)
+        previous = self.differences.get(name, 0.0)
+        self.differences[name] = None if difference is None or previous is None else max(previous, difference)
+
     def write_tick(self, tick: int, sim_ns: int, grant: bytes, writes: list[tuple[str, bytes]],
                    fingerprint: bytes) -> None:
         self.ticks += 1
@@ -134,9 +140,11 @@ class _Comparer:
                 self._diverge(tick, key, role, "write not in the recording")
             else:
                 self._diverge(tick, key, role, "value differs")
-                difference = max_abs_difference(Envelope.decode(recorded[key]).v, Envelope.decode(replayed[key]).v)
-                previous = self.differences.get(key, 0.0)
-                self.differences[key] = None if difference is None or previous is None else max(previous, difference)
+                was, now = Envelope.decode(recorded[key]).v, Envelope.decode(replayed[key]).v
+                self._difference(key, was, now)
+                if isinstance(was, dict) and isinstance(now, dict):
+                    for field in sorted(set(was) & set(now)):
+                        self._difference(f"{key}.{field}", was[field], now[field])
         self.current = next(self.recorded, None)
 
     def finish(self) -> None:

@@ -155,6 +155,8 @@ def test_a_changed_role_is_caught_at_the_right_tick_and_key(recording):
     assert (divergence.tick, divergence.key, divergence.role) == (31, "filter/estimate", "filter")
     assert replayed.differing == {"filter/estimate": 15}  # woken at ticks 1, 3, ..., 59: 31..59 drift
     assert replayed.max_abs_difference["filter/estimate"] == pytest.approx(0.001)
+    assert replayed.max_abs_difference["filter/estimate.mean"] == pytest.approx(0.001)
+    assert replayed.max_abs_difference["filter/estimate.count"] == 0.0
 
 
 def test_bad_replay_requests_are_errors(recording):

@@ -111,6 +111,9 @@ def test_reader_gives_back_what_was_written(tmp_path, scenario):
     assert [(e.kind, e.tick, e.payload) for e in reader.events()] == [("swap", 3, {"impl": "x:Y", "role": "localizer"})]
     assert reader.channels()["localizer/particles"] == 6 and reader.channels()["clock/grant"] == 12
     assert got[2].values()["world/ranges"]["ranges_m"].shape == (16,)
+    estimates = list(reader.series("localizer/estimate"))
+    assert [t for t, _, _ in estimates] == list(range(0, 12, 2))
+    assert estimates[1][1] == expected[2].sim_ns and estimates[1][2]["probability"] == 0.5
     rebuilt = reader.scenario()
     assert rebuilt.path.read_bytes() == scenario.path.read_bytes()
     assert rebuilt.resolve(rebuilt.section("maps")["plan"]).read_text() == "wall 0 0 10 0\n"
