@@ -22,7 +22,7 @@ from typing import Any, Mapping
 from bus import detmath
 from bus.errors import ScenarioError
 from bus.participant import Context, Participant
-from scenarios.robot import RobotConfig, _Table, robot_config
+from scenarios.robot import RobotConfig, Fields, robot_config
 
 _PARAMS = {"script", "path", "speed_mps", "cyclic"}
 _SCRIPT_FIELDS = {"for_s", "speed_mps", "steer_rad", "steer_deg", "left_mps", "right_mps", "stop"}
@@ -30,7 +30,7 @@ _PATH_FIELDS = {"straight_m", "turn_deg", "radius_m"}
 
 
 def _command_of(file: str, field: str, item: Mapping[str, Any], robot: RobotConfig) -> dict[str, Any]:
-    t = _Table(file, field, item, _SCRIPT_FIELDS)
+    t = Fields(file, field, item, _SCRIPT_FIELDS)
     if item.get("stop") is True:
         if set(item) - {"for_s", "stop"}:
             raise ScenarioError(file, field, "a stop piece takes only for_s", "remove the other fields")
@@ -57,7 +57,7 @@ def path_pieces(file: str, path: Any, speed_mps: float, dt_s: float, robot: Robo
     pieces = []
     for i, item in enumerate(path):
         field = f"roles.vital.path[{i}]"
-        t = _Table(file, field, item, _PATH_FIELDS)
+        t = Fields(file, field, item, _PATH_FIELDS)
         if t.has("straight_m") == t.has("turn_deg"):
             raise ScenarioError(file, field, "give exactly one of straight_m and turn_deg", "write {straight_m = 0.5}")
         if t.has("straight_m"):
@@ -89,7 +89,7 @@ def path_pieces(file: str, path: Any, speed_mps: float, dt_s: float, robot: Robo
 
 def schedule(file: str, params: Mapping[str, Any], dt_s: float, robot: RobotConfig) -> list[tuple[int, dict]]:
     """The driver's params -> [(ticks, command)]; raises ScenarioError."""
-    t = _Table(file, "roles.vital", params, _PARAMS)
+    t = Fields(file, "roles.vital", params, _PARAMS)
     if t.has("script") == t.has("path"):
         raise ScenarioError(file, "roles.vital", "give exactly one of script and path", "add script = [...] or path = [...]")
     cyclic = params.get("cyclic", False)
@@ -107,7 +107,7 @@ def schedule(file: str, params: Mapping[str, Any], dt_s: float, robot: RobotConf
         field = f"roles.vital.script[{i}]"
         if not isinstance(item, Mapping):
             raise ScenarioError(file, field, "must be a table", "write {for_s = 1.0, speed_mps = 0.1, steer_rad = 0.0}")
-        seconds = _Table(file, field, item, _SCRIPT_FIELDS).number("for_s", positive=True)
+        seconds = Fields(file, field, item, _SCRIPT_FIELDS).number("for_s", positive=True)
         out.append((_ticks(file, f"{field}.for_s", seconds, dt_s), _command_of(file, field, item, robot)))
     return out
 

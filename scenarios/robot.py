@@ -92,7 +92,7 @@ class RobotConfig:
         return ((cx - hl, -hw), (cx + hl, -hw), (cx + hl, hw), (cx - hl, hw))
 
 
-class _Table:
+class Fields:
     """A section being parsed: typed getters that raise ScenarioError naming file and field."""
 
     def __init__(self, file: str, prefix: str, table: Mapping[str, Any], allowed: set[str]):
@@ -215,7 +215,7 @@ def parse_robot(file: str, robot: Mapping[str, Any], sensors: Mapping[str, Any])
         raise ScenarioError(file, "robot.kind", f"{kind!r} is not one of {', '.join(KINDS)}",
                             'write kind = "ackermann" or kind = "differential"')
     allowed = _ROBOT_COMMON | (_ROBOT_ACKERMANN if kind == "ackermann" else _ROBOT_DIFFERENTIAL)
-    t = _Table(file, "robot", robot, allowed)
+    t = Fields(file, "robot", robot, allowed)
     length = t.number("length_m", positive=True)
     width = t.number("width_m", positive=True)
     for key, value in (("length_m", length), ("width_m", width)):
@@ -254,10 +254,10 @@ def parse_robot(file: str, robot: Mapping[str, Any], sensors: Mapping[str, Any])
     return RobotConfig(sensors=parse_sensors(file, sensors, partial), **config)
 
 
-def _sensor(file: str, t: _Table, name: str, x: float, y: float, yaw: float, defaults: Mapping[str, Any]) -> RangeSensorConfig:
+def _sensor(file: str, t: Fields, name: str, x: float, y: float, yaw: float, defaults: Mapping[str, Any]) -> RangeSensorConfig:
     merged = dict(defaults)
     merged.update(t.table)
-    m = _Table(file, t.prefix, merged, set(merged))
+    m = Fields(file, t.prefix, merged, set(merged))
     preset_name = m.string("preset", tuple(PRESETS), "sonar")
     p = PRESETS[preset_name]
     has_rel, has_abs = m.has("error_rel"), m.has("error_m")
@@ -284,13 +284,13 @@ def parse_sensors(file: str, sensors: Mapping[str, Any], robot: RobotConfig) -> 
     """The `[sensors]` table: an optional ring shortcut plus `[[sensors.range]]` entries, ring first."""
     if not sensors:
         return ()
-    t = _Table(file, "sensors", sensors, _RING_FIELDS)
+    t = Fields(file, "sensors", sensors, _RING_FIELDS)
     result: list[RangeSensorConfig] = []
     if t.has("ring"):
         n = t.integer("ring", minimum=1)
         radius = t.number("ring_radius_m", min(robot.length_m, robot.width_m) / 2, non_negative=True)
         shared = {k: v for k, v in sensors.items() if k in _SENSOR_FIELDS}
-        ring_table = _Table(file, "sensors", shared, _SENSOR_FIELDS)
+        ring_table = Fields(file, "sensors", shared, _SENSOR_FIELDS)
         for i in range(n):
             yaw = 2 * math.pi * i / n
             x = robot.center_x_m + radius * detmath.cos(yaw)
@@ -306,7 +306,7 @@ def parse_sensors(file: str, sensors: Mapping[str, Any], robot: RobotConfig) -> 
     if not isinstance(items, (list, tuple)):
         raise ScenarioError(file, "sensors.range", "must be an array of tables", "write [[sensors.range]] blocks")
     for i, item in enumerate(items):
-        st = _Table(file, f"sensors.range[{i}]", item, _SENSOR_FIELDS)
+        st = Fields(file, f"sensors.range[{i}]", item, _SENSOR_FIELDS)
         x, y = st.number("x_m", 0.0), st.number("y_m", 0.0)
         name = item.get("name", f"range_{i}")
         if not isinstance(name, str) or not name:

@@ -206,7 +206,22 @@ def test_scripted_driver_params(tmp_path):
     assert err.field == "roles.vital.script[0].for_s" and "one tick" in err.problem
 
 
+def _content(path: Path) -> object:
+    if path.suffix != ".dxf":
+        return path.read_text()
+    doc = ezdxf.readfile(path)
+    out = [doc.header["$INSUNITS"]]
+    for e in doc.modelspace():
+        if e.dxftype() == "LINE":
+            out.append(("LINE", e.dxf.layer, tuple(e.dxf.start), tuple(e.dxf.end)))
+        elif e.dxftype() == "LWPOLYLINE":
+            out.append(("LWPOLYLINE", e.dxf.layer, e.closed, tuple(e.get_points("xy"))))
+        else:
+            out.append((e.dxftype(), e.dxf.layer, e.dxf.text, tuple(e.dxf.insert)))
+    return out
+
+
 def test_generator_reproduces_the_committed_files(tmp_path):
     for path in floorplans.write_all(tmp_path):
         committed = SCENARIOS_DIR / path.relative_to(tmp_path)
-        assert path.read_bytes() == committed.read_bytes(), f"{committed}: run python -m world.floorplans"
+        assert _content(path) == _content(committed), f"{committed}: run python -m world.floorplans"

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from bus.errors import ScenarioError
-from scenarios.robot import _Table, parse_pose
+from scenarios.robot import Fields, parse_pose
 
 SHAPES = ("box", "cylinder", "polygon", "mesh")
 WORLD_ACTIONS = ("add_object", "remove_object", "move_object", "teleport_robot")
@@ -73,7 +73,7 @@ def _points(file: str, field: str, value: Any, minimum: int) -> tuple[tuple[floa
 def parse_object(file: str, field: str, table: Mapping[str, Any], directory: Path,
                  extra: frozenset[str] = frozenset()) -> ObjectSpec:
     """One `[[world.objects]]` entry or an `add_object` event (extra = the event's other allowed keys)."""
-    t = _Table(file, field, {k: v for k, v in table.items() if k not in extra}, _OBJECT_FIELDS)
+    t = Fields(file, field, {k: v for k, v in table.items() if k not in extra}, _OBJECT_FIELDS)
     name = table.get("name")
     if not isinstance(name, str) or not name:
         raise ScenarioError(file, f"{field}.name", "missing", "give the object a name = \"...\"")
@@ -109,7 +109,7 @@ def parse_object(file: str, field: str, table: Mapping[str, Any], directory: Pat
 
 
 def parse_mover(file: str, field: str, table: Mapping[str, Any]) -> MoverSpec:
-    t = _Table(file, field, table, _MOVER_FIELDS)
+    t = Fields(file, field, table, _MOVER_FIELDS)
     name = table.get("name")
     if not isinstance(name, str) or not name:
         raise ScenarioError(file, f"{field}.name", "missing", "give the mover a name = \"...\"")
@@ -138,7 +138,7 @@ def _path(file: str, field: str, value: Any, directory: Path) -> Path | None:
 
 def parse_world(file: str, table: Mapping[str, Any], directory: Path) -> WorldConfig:
     """The `[world]` table -> WorldConfig (files are checked to exist; they are read by the environment)."""
-    t = _Table(file, "world", table, _WORLD_FIELDS)
+    t = Fields(file, "world", table, _WORLD_FIELDS)
     objects = table.get("objects", ())
     movers = table.get("movers", ())
     for key, value in (("objects", objects), ("movers", movers)):

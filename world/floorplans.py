@@ -157,7 +157,7 @@ def pipca() -> Floorplan:
 
 
 def _new_doc() -> ezdxf.document.Drawing:
-    ezdxf.options.write_fixed_meta_data_for_testing = True     # reproducible files: no timestamps/GUIDs
+    ezdxf.options.write_fixed_meta_data_for_testing = True     # no timestamps or GUIDs in the files (CLASSES order follows PYTHONHASHSEED)
     doc = ezdxf.new("R2010")
     doc.header["$INSUNITS"] = 6  # metres
     doc.header["$MEASUREMENT"] = 1

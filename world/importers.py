@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString, MultiLineString, Polygon
+from shapely.geometry import LineString, MultiLineString
 
 from bus.errors import ScenarioError
 from world.floorplans import FURNITURE_LAYER, WALL_LAYER
