@@ -154,3 +154,12 @@ def test_state_and_restore_continue_identically(tmp_path):
     b.tick, b.entries = a.tick, dict(a.entries)
     for _ in range(30):
         assert encode_value(a.step()) == encode_value(b.step())
+
+
+def test_a_mover_walking_into_the_standing_robot_is_a_collision(tmp_path):
+    walker = MOVER.replace("[[0.4, -0.6], [0.4, 0.6]]", "[[0.24, -0.6], [0.24, 0.6]]")
+    h = harness(tmp_path, walker)
+    outs = [h.step() for _ in range(200)]            # it reaches y = 0 at t = 6 s
+    events = [e for o in outs for e in o["collisions"]["events"]]
+    assert [e["object"] for e in events] == ["person"]
+    assert all(o["truth"]["pose"].tolist() == [0.2, 0.0, 0.0] for o in outs)
