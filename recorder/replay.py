@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import hashlib
+import math
 import tempfile
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -60,14 +61,23 @@ class ReplayResult:
                     "problem": divergence.problem}}
 
 
-def max_abs_difference(a: Any, b: Any) -> float | None:
-    """Largest |a - b| over the numeric leaves of two values of the same shape; None when shapes differ."""
+def max_abs_difference(a: Any, b: Any, angle: bool = False) -> float | None:
+    """Largest |a - b| over the numeric leaves of two values of the same shape; None when shapes differ.
+
+    Leaves under a map key ending in `_rad` (or all leaves, with angle=True) are angles: their
+    difference is wrapped to [-pi, pi] first.
+    """
+    if angle and isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
+        return abs(math.remainder(float(a) - float(b), math.tau))
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
         if not (isinstance(a, np.ndarray) and isinstance(b, np.ndarray)) or a.shape != b.shape:
             return None
         if a.size == 0:
             return 0.0
-        return float(np.max(np.abs(a.astype(np.float64) - b.astype(np.float64))))
+        delta = a.astype(np.float64) - b.astype(np.float64)
+        if angle:
+            delta = (delta + math.pi) % math.tau - math.pi
+        return float(np.max(np.abs(delta)))
     if isinstance(a, bool) or isinstance(b, bool):
         return 0.0 if a == b else None
     if isinstance(a, (int, float)) and isinstance(b, (int, float)):
@@ -75,11 +85,11 @@ def max_abs_difference(a: Any, b: Any) -> float | None:
     if isinstance(a, dict) and isinstance(b, dict):
         if set(a) != set(b):
             return None
-        parts = [max_abs_difference(a[k], b[k]) for k in sorted(a)]
+        parts = [max_abs_difference(a[k], b[k], angle or k.endswith("_rad")) for k in sorted(a)]
     elif isinstance(a, list) and isinstance(b, list):
         if len(a) != len(b):
             return None
-        parts = [max_abs_difference(x, y) for x, y in zip(a, b)]
+        parts = [max_abs_difference(x, y, angle) for x, y in zip(a, b)]
     else:
         return 0.0 if a == b else None
     if any(p is None for p in parts):
@@ -111,8 +121,8 @@ class _Comparer:
         changed = sorted(recorded ^ replayed)
         return changed[0] if changed else "conductor"
 
-    def _difference(self, name: str, was: Any, now: Any) -> None:
-        difference = max_abs_difference(was, now)
+    def _difference(self, name: str, was: Any, now: Any, angle: bool = False) -> None:
+        difference = max_abs_difference(was, now, angle)
         previous = self.differences.get(name, 0.0)
         self.differences[name] = None if difference is None or previous is None else max(previous, difference)
 
@@ -144,7 +154,7 @@ class _Comparer:
                 self._difference(key, was, now)
                 if isinstance(was, dict) and isinstance(now, dict):
                     for field in sorted(set(was) & set(now)):
-                        self._difference(f"{key}.{field}", was[field], now[field])
+                        self._difference(f"{key}.{field}", was[field], now[field], field.endswith("_rad"))
         self.current = next(self.recorded, None)
 
     def finish(self) -> None:

@@ -48,7 +48,8 @@ class RerunLogger:
     from the scenario's [sensors] when there is one reading per sensor), world/mesh {"vertices_m":
     (v, 3), "triangles": (t, 3)}, localizer/estimate {x_m, y_m, theta_rad, probability, dispersion_m},
     localizer/particles (n, 4) [x, y, theta, p]; any entry with "path_m" or "waypoints_m" (k, 2) is
-    drawn as a line, any with a string "state" goes to a text log, numeric top-level fields of
+    drawn as a line, any with "points" (k, 2) (e.g. localizer/filtered: where the filtered readings
+    hit the map) as points, any with a string "state" goes to a text log, numeric top-level fields of
     every dict entry become time series under entries/<role>/<entry>/<field>.
     """
 
@@ -158,6 +159,9 @@ class RerunLogger:
                 strips.append([[sx, sy, Z_ROBOT_M], [sx + range_m * math.cos(heading),
                                                      sy + range_m * math.sin(heading), Z_ROBOT_M]])
             self.rec.log(f"world/rays/{key}", rr.LineStrips3D(strips, colors=[[240, 80, 80]], radii=0.005))
+        points = value.get("points")
+        if isinstance(points, np.ndarray) and points.ndim == 2 and points.shape[1] == 2:
+            self.rec.log(f"world/{key}", rr.Points3D(_xyz(points, Z_ROBOT_M), radii=0.01, colors=[[240, 200, 40]]))
         for field in ("path_m", "waypoints_m"):
             path = value.get(field)
             if isinstance(path, np.ndarray) and path.ndim == 2 and path.shape[1] >= 2 and len(path) >= 2:

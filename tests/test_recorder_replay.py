@@ -172,6 +172,8 @@ def test_max_abs_difference():
     assert max_abs_difference([1, "x"], [3, "x"]) == 2.0
     assert max_abs_difference({"a": 1}, {"b": 1}) is None
     assert max_abs_difference(np.zeros(2), np.zeros(3)) is None
+    assert max_abs_difference({"theta_rad": 3.1}, {"theta_rad": -3.1}) == pytest.approx(2 * np.pi - 6.2)
+    assert max_abs_difference({"x_m": 3.1}, {"x_m": -3.1}) == pytest.approx(6.2)
 
 
 def test_replay_and_inspect_commands_report_and_exit(recording, capsys):
@@ -252,3 +254,31 @@ def test_a_recording_of_another_scenario_version_is_reported_before_replaying(co
     assert any("numpy" in n and "0.0" in n for n in notes)
     replayed = replay(folder, live=["beta"])
     assert replayed.equal and len(replayed.warnings) == 2  # the recorded version is what replays
+
+
+def test_a_localizer_replays_against_a_recorded_sensor_stream(tmp_path):
+    """trinity with a localizer: the localizer alone live reproduces the run; another localizer
+    implementation against the same recorded stream is reported from its first estimate on."""
+    import importlib.util
+    import shutil
+
+    from scenarios.loader import SCENARIOS_DIR, list_scenarios
+
+    if "trinity" not in list_scenarios() or importlib.util.find_spec("localizer.participant") is None:
+        pytest.skip("the trinity scenario or the localizer role is not in this tree")
+    folder = tmp_path / "scenario"
+    shutil.copytree(SCENARIOS_DIR / "trinity", folder)
+    toml = folder / "scenario.toml"
+    toml.write_text(toml.read_text() + '\n[roles.localizer]\nimpl = "localizer.participant:Localizer"\n'
+                    'particles = 100\nwall_thickness_m = 0.02\n')
+    scenario = load_scenario(toml).with_overrides(ticks=40)
+    writer = RunWriter(tmp_path / "run" / "run.mcap", scenario, "trinity-localizer", list(scenario.role_names))
+    result = bus_inproc.run_scenario(scenario, sinks=[writer], run_id="trinity-localizer")
+    same = replay(tmp_path / "run", live=["localizer"])
+    assert same.equal and same.fingerprint == result.fingerprint and "world" in same.played
+    other = replay(tmp_path / "run", live=["localizer"],
+                   impl_overrides={"localizer": "localizer.participant:AmclLocalizer"})
+    assert not other.equal
+    assert (other.first_divergence.key, other.first_divergence.role) == ("localizer/estimate", "localizer")
+    assert set(other.differing) <= {k for k in RunReader(tmp_path / "run").channels() if k.startswith("localizer/")}
+    assert 0.0 <= other.max_abs_difference["localizer/estimate.theta_rad"] <= np.pi
