@@ -254,10 +254,7 @@ def parse_robot(file: str, robot: Mapping[str, Any], sensors: Mapping[str, Any])
     return RobotConfig(sensors=parse_sensors(file, sensors, partial), **config)
 
 
-def _sensor(file: str, t: Fields, name: str, x: float, y: float, yaw: float, defaults: Mapping[str, Any]) -> RangeSensorConfig:
-    merged = dict(defaults)
-    merged.update(t.table)
-    m = Fields(file, t.prefix, merged, set(merged))
+def _sensor(file: str, m: Fields, name: str, x: float, y: float, yaw: float) -> RangeSensorConfig:
     preset_name = m.string("preset", tuple(PRESETS), "sonar")
     p = PRESETS[preset_name]
     has_rel, has_abs = m.has("error_rel"), m.has("error_m")
@@ -296,7 +293,7 @@ def parse_sensors(file: str, sensors: Mapping[str, Any], robot: RobotConfig) -> 
             x = robot.center_x_m + radius * detmath.cos(yaw)
             y = radius * detmath.sin(yaw)
             preset = shared.get("preset", "sonar")
-            result.append(_sensor(file, ring_table, f"{preset}_{i}", x, y, yaw, {}))
+            result.append(_sensor(file, ring_table, f"{preset}_{i}", x, y, yaw))
     else:
         for key in ("ring_radius_m",) + tuple(k for k in sensors if k in _SENSOR_FIELDS):
             if t.has(key):
@@ -311,7 +308,7 @@ def parse_sensors(file: str, sensors: Mapping[str, Any], robot: RobotConfig) -> 
         name = item.get("name", f"range_{i}")
         if not isinstance(name, str) or not name:
             raise ScenarioError(file, st.field("name"), f"{name!r} is not a name", "write name = \"front_laser\"")
-        result.append(_sensor(file, st, name, x, y, st.angle("yaw", 0.0), {}))
+        result.append(_sensor(file, st, name, x, y, st.angle("yaw", 0.0)))
     names = [s.name for s in result]
     for i, s in enumerate(result):
         field = "sensors" if i < len(result) - len(items) else f"sensors.range[{i - (len(result) - len(items))}]"
@@ -322,7 +319,8 @@ def parse_sensors(file: str, sensors: Mapping[str, Any], robot: RobotConfig) -> 
                                 f"{robot.length_m:g} x {robot.width_m:g} m footprint",
                                 "place it within the footprint (robot frame, metres) or reduce ring_radius_m")
         if not 0.0 <= s.z_m <= robot.height_m + 1e-9:
-            raise ScenarioError(file, field, f"sensor {s.name!r} height z_m = {s.z_m:g} m is outside 0..{robot.height_m:g} m",
+            raise ScenarioError(file, field,
+                                f"sensor {s.name!r} height z_m = {s.z_m:g} m is outside 0..{robot.height_m:g} m",
                                 "give z_m in metres within the robot's height_m")
     return tuple(result)
 

@@ -105,7 +105,8 @@ def trinity() -> Floorplan:
 
 def trinity_dynamic_walls(level: int) -> tuple[Segment, ...]:
     """The world's walls for the dynamic levels (thesis Fig. 7.7): level 1 removes two walls (room1's
-    south wall and room3's north wall); level 2 also puts two walls elsewhere (in room2 and room4, clear of the scripted tour)."""
+    south wall and room3's north wall); level 2 also puts two walls elsewhere (in room2 and room4,
+    clear of the scripted tour)."""
     removed = {((0.0, 1.46), (0.92, 1.46)), ((1.84, 1.26), (2.48, 1.26))}
     walls = tuple(w for w in trinity().walls if w not in removed)
     if level >= 2:
@@ -157,7 +158,8 @@ def pipca() -> Floorplan:
 
 
 def _new_doc() -> ezdxf.document.Drawing:
-    ezdxf.options.write_fixed_meta_data_for_testing = True     # no timestamps or GUIDs in the files (CLASSES order follows PYTHONHASHSEED)
+    # no timestamps or GUIDs in the files (the CLASSES section's order still follows PYTHONHASHSEED)
+    ezdxf.options.write_fixed_meta_data_for_testing = True
     doc = ezdxf.new("R2010")
     doc.header["$INSUNITS"] = 6  # metres
     doc.header["$MEASUREMENT"] = 1

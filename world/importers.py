@@ -22,7 +22,10 @@ def _require_file(path: Path, field: str, what: str) -> None:
         raise ScenarioError(str(path), field, f"{what} not found", f"check the path in {field} (relative to the scenario)")
 
 
-def plan_walls(path: Path, field: str) -> tuple[list[tuple[tuple[float, float], tuple[float, float]]], list[np.ndarray]]:
+Segment = tuple[tuple[float, float], tuple[float, float]]
+
+
+def plan_walls(path: Path, field: str) -> tuple[list[Segment], list[np.ndarray]]:
     """A DXF plan -> (wall segments ((x0, y0), (x1, y1)) in m, furniture footprints (n, 2) in m)."""
     import ezdxf
     _require_file(path, field, "DXF plan")
@@ -54,7 +57,8 @@ def plan_walls(path: Path, field: str) -> tuple[list[tuple[tuple[float, float], 
             if pts[0] == pts[-1]:
                 pts = pts[:-1]
             if layer == WALL_LAYER:
-                segments += [(pts[k], pts[(k + 1) % len(pts)]) for k in range(len(pts)) if pts[k] != pts[(k + 1) % len(pts)]]
+                edges = [(pts[k], pts[(k + 1) % len(pts)]) for k in range(len(pts))]
+                segments += [(a, b) for a, b in edges if a != b]
             else:
                 furniture.append(np.asarray(pts, dtype=np.float64))
     if not segments and not furniture:
@@ -143,7 +147,8 @@ def section_segments(vertices: np.ndarray, faces: np.ndarray, z_m: float) -> Mul
         cut = above[:, i] != above[:, j]
         # the same cut point, bit for bit, for both triangles sharing an edge: order its ends
         a, b = tri[:, i], tri[:, j]
-        swap = (a[:, 0] > b[:, 0]) | ((a[:, 0] == b[:, 0]) & ((a[:, 1] > b[:, 1]) | ((a[:, 1] == b[:, 1]) & (a[:, 2] > b[:, 2]))))
+        same_x, same_xy = a[:, 0] == b[:, 0], (a[:, 0] == b[:, 0]) & (a[:, 1] == b[:, 1])
+        swap = (a[:, 0] > b[:, 0]) | (same_x & (a[:, 1] > b[:, 1])) | (same_xy & (a[:, 2] > b[:, 2]))
         lo, hi = np.where(swap[:, None], b, a), np.where(swap[:, None], a, b)
         s_lo, s_hi = lo[:, 2] - z_m, hi[:, 2] - z_m
         f = s_lo / np.where(cut, s_lo - s_hi, 1.0)

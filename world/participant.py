@@ -96,6 +96,13 @@ def build_environment(config: WorldConfig, robot: RobotConfig) -> tuple[Environm
     return env, movers
 
 
+def _finite(value: Any) -> float | None:
+    """A command field as a float, None when it is not a finite number."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        return None
+    return float(value)
+
+
 def footprint_at(robot: RobotConfig, pose: tuple[float, float, float]) -> Polygon:
     """The robot's footprint polygon in the world at pose."""
     x, y, th = pose
@@ -212,11 +219,10 @@ class World(Participant):
         if not isinstance(command, dict):
             return False
         op = command.get("op")
-        number = lambda key: command.get(key) if isinstance(command.get(key), (int, float)) and not isinstance(  # noqa: E731
-            command.get(key), bool) and math.isfinite(command.get(key)) else None
+        number = lambda key: _finite(command.get(key))  # noqa: E731
         r = self.robot
-        clamp_v = lambda v: max(-r.max_speed_mps, min(r.max_speed_mps, float(v)))  # noqa: E731
-        clamp_d = lambda d: max(-r.max_steer_rad, min(r.max_steer_rad, float(d)))  # noqa: E731
+        clamp_v = lambda v: max(-r.max_speed_mps, min(r.max_speed_mps, v))  # noqa: E731
+        clamp_d = lambda d: max(-r.max_steer_rad, min(r.max_steer_rad, d))  # noqa: E731
         a, b = self.actuator
         ackermann = r.kind == "ackermann"
         if op == "stop":
