@@ -1,1 +1,20 @@
-"""Recording of runs to MCAP, reading them back, deterministic replay and Rerun views (DESIGN §7)."""
+"""Recording of runs to MCAP, reading them back, deterministic replay and Rerun views (DESIGN §7).
+
+A run folder `runs/<run_id>/` holds `run.mcap` (and `run.001.mcap`, ... when a restarted recorder
+continued the run), `run.json` (wall-clock facts: host, start time, wall seconds; never in the MCAP)
+and `run.rrd` (the Rerun view). Every MCAP segment, profile "simrob", holds:
+
+* metadata `simrob.run` (JSON values: format, scenario, scenario_file, scenario_source, seed, run_id,
+  dt_s, ticks, roles, versions, attachments = {name: sha256}), `simrob.segment` (index,
+  resumed_after_tick) and, once closed, `simrob.summary`;
+* the scenario TOML and every file it names as attachments (time 0), so one file replays the run;
+* channels (message encoding "msgpack", no schema): `clock/grant` (the grant's canonical bytes),
+  `clock/fingerprint` (the 32-byte chain after the tick), one per blackboard key `role/entry` (the
+  envelope bytes as they travelled), `events/swap`, `events/fault`; every message has log time =
+  publish time = sim ns and sequence = tick;
+* one uncompressed chunk per tick (per flush): a crash loses at most the tick being written.
+
+Modules: writer (RunWriter), reader (RunReader), playback (Playback participant), replay (replay),
+rerun_view (RerunLogger, RerunSink, rrd_from_recording), cli_support (replay/inspect/view commands),
+mcap_stream (the MCAP encoder), layout (names and constants), errors, synthetic (test/bench data).
+"""
