@@ -1,0 +1,65 @@
+"""The localizer against the real world role on Trinity (the scripted tour of Fig. 7.3).
+
+Contract: the estimate follows the true pose (which only this test reads, through the run's observer),
+a kidnapped robot is found again, and the run's fingerprint is the same in-process and over Zenoh.
+"""
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bus.inproc import run_scenario
+from scenarios.experiments import run_all
+from scenarios.experiments.runner import run_job
+from scenarios.loader import load_scenario
+
+TRINITY = Path(__file__).resolve().parents[1] / "scenarios" / "trinity"
+
+
+def errors_of(job):
+    return np.array(run_job({**job, "series": True})["series"]["error_m"])
+
+
+@pytest.mark.slow
+def test_known_start_error_below_5_cm_along_the_whole_path():
+    errors = errors_of({"scenario": "trinity", "seed": 1, "impl": "thesis",
+                        "params": {"particles": 500, "init": "known"}})
+    assert errors.shape[0] == 2699
+    assert errors.max() < 0.05, f"max real error {errors.max():.3f} m at cycle {int(errors.argmax())}"
+
+
+@pytest.mark.slow
+def test_kidnapped_robot_is_relocalized():
+    # at tick 1200 the world teleports the robot from the room1 visit to the middle of corridor_e
+    errors = errors_of({"scenario": "trinity", "seed": 2, "impl": "thesis", "ticks": 2700,
+                        "params": {"particles": 500, "init": "known"},
+                        "events": [(1200, "teleport_robot", {"pose": [1.6, 0.6, math.pi / 2]})]})
+    assert np.median(errors[1100:1199]) < 0.05
+    assert errors[1201:1210].max() > 0.3                       # the estimate is wrong right after
+    assert np.median(errors[-300:]) < 0.05                     # and right again later
+
+
+@pytest.mark.slow
+def test_global_localization_with_1000_particles_succeeds_9_of_10():
+    jobs = [{"scenario": "trinity", "seed": s, "impl": "thesis", "params": {"particles": 1000, "init": "uniform"}}
+            for s in range(1, 11)]
+    results = run_all(jobs, 2, progress=False)
+    ok = [r["metrics"] for r in results if r["metrics"]["localized"] and r["metrics"]["error_mean_cm"] < 5.0]
+    assert len(ok) >= 9
+
+
+def test_same_fingerprint_in_process_and_over_zenoh(tmp_path):
+    from bus.launcher import run_zenoh
+    for f in TRINITY.iterdir():
+        shutil.copy(f, tmp_path / f.name)
+    path = tmp_path / "scenario.toml"
+    path.write_text(path.read_text().replace("ticks = 2700", "ticks = 30") +
+                    '\n[roles.localizer]\nimpl = "localizer.participant:Localizer"\nparticles = 200\n'
+                    'wall_thickness_m = 0.02\n')
+    scenario = load_scenario(path)
+    local = run_scenario(scenario)
+    remote = run_zenoh(scenario, tmp_path / "run", "loc-zenoh", record=False)
+    assert local.ticks == remote.ticks == 30
+    assert local.fingerprint == remote.fingerprint
