@@ -26,6 +26,11 @@ WRONG_POSES = [(0.45, 2.0, 0.0), (1.9, 2.1, math.pi), (2.15, 0.6, math.pi / 2), 
                (2.2, 2.2, -math.pi / 2), (1.6, 0.4, 0.0)]
 
 
+#: The thesis sets the "low dispersion" limit per environment (§6.2.3.1); 2 cm is its Trinity value, it gives
+#: none for PIPCA (where it measured 2.83 cm while localized), so we use 5 cm there.
+PIPCA_DISPERSION_M = 0.05
+
+
 def _fmt(v: Any, digits: int = 2) -> str:
     if v is None:
         return "-"
@@ -78,7 +83,8 @@ def report_global(results: list[dict]) -> list[str]:
 
 def jobs_pipca(args) -> list[dict]:
     return [{"set": "pipca", "scenario": "pipca", "seed": s, "ticks": args.ticks, "impl": args.impl,
-             "params": {"particles": 100, "init": "known", "table_cell_m": 0.05, "table_n_theta": 180}}
+             "params": {"particles": 100, "init": "known", "table_cell_m": 0.05, "table_n_theta": 180,
+                        "localized_dispersion_m": PIPCA_DISPERSION_M}}
             for s in range(1, args.seeds + 1)]
 
 
