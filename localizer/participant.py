@@ -38,6 +38,11 @@ class Localizer(Participant):
     Entries: estimate {x_m, y_m, theta_rad, probability, dispersion_m, grouped, localized, cycles_localized};
     filtered {sensors (k,) int64, readings_m (k,), points (k, 2)}; particles (≤ 500, 4) x, y, θ, probability;
     dropped: readings and encoder values rejected as malformed or non-finite so far.
+
+    Reads functional/map_updates = {"version": int, "ops": [op, ...]}: the full list of edits since the
+    start (see maps.PolygonMap.with_updates), applied to the file's map whenever the version changes.
+    A checkpoint of the other implementation (a hot-swap thesis <-> amcl) starts this one around the
+    last published estimate.
     """
 
     role = "localizer"
@@ -200,10 +205,14 @@ class Localizer(Participant):
         self.dropped = int(state["dropped"])
         if state.get("map_version") is not None:
             self._apply_map_updates({"version": state["map_version"], "ops": state["map_ops"]})
-        if state.get("impl") == self.config.impl:
-            self.filter.restore(state["filter"])
         last = state.get("last")
         self.last = None if last is None else dict(last)
+        if state.get("impl") == self.config.impl:
+            self.filter.restore(state["filter"])
+        elif self.last is not None:
+            x, y, theta = (float(v) for v in self.last["pose"])
+            self.filter.init_known(x, y, theta, self.config.init_pos_std_m, self.config.init_theta_std_rad,
+                                   float(self.last["probability"]))
 
 
 class AmclLocalizer(Localizer):

@@ -134,3 +134,21 @@ def test_same_bytes_with_other_cpu_features(tmp_path):
         assert done.returncode == 0, done.stderr
         digests.append(done.stdout.strip())
     assert digests[0] == digests[1]
+
+
+def test_checkpoint_restores_the_same_outputs_and_swaps_implementation(tmp_path):
+    scenario = load_scenario(write_scenario(tmp_path, 'init = "known"'))
+    loc, _ = run_ticks(scenario, ticks=4)
+    state = loc.state()
+    spec = scenario.role("localizer")
+    twin = Localizer()
+    twin.setup(Context("localizer", scenario, spec.params, R250(1234), scenario.dt_s, scenario.seed))
+    twin.restore(state)
+    snap = Snapshot("localizer", 4, frozenset(Localizer.reads), {})
+    assert encode_value(twin.step(4, snap)) == encode_value(loc.step(4, snap))
+    from localizer.participant import AmclLocalizer
+    other = AmclLocalizer()
+    other.setup(Context("localizer", scenario, spec.params, R250(5), scenario.dt_s, scenario.seed))
+    other.restore(state)                              # another implementation: starts around the estimate
+    centre = other.filter.particles[:, :2].mean(axis=0)
+    assert np.hypot(*(centre - np.array([state["last"]["pose"][0], state["last"]["pose"][1]]))) < 0.03
