@@ -57,3 +57,4 @@ def test_short_figure_run_writes_a_png(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out[0]["metrics"]["cycles"] == 29
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert png.with_suffix(".rrd").stat().st_size > 0

@@ -1,7 +1,8 @@
 """The thesis's localizer experiments (§7.1) run on our stack and printed beside its Tables 7.1–7.7.
 
 `simrob experiment NAME [--seeds N] [--jobs N] [--json] [--impl thesis|amcl] [--ticks N] [--png PATH]`
-with NAME one of localize-global, localize-local-pipca, relocalize, localize-dynamic, figure-7-4.
+with NAME one of localize-global, localize-local-pipca, relocalize, localize-dynamic, figure-7-4 (which
+also saves the series as PATH with the suffix .rrd for Rerun).
 """
 from __future__ import annotations
 
@@ -240,10 +241,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"experiment {args.name}, implementation {args.impl}")
         print("\n".join(report(results)))
     if args.name == "figure-7-4":
-        from scenarios.experiments.plot import figure_7_4
+        from scenarios.experiments.plot import figure_7_4, rerun_series
         path = args.png or Path(os.getcwd()) / "runs" / "experiments" / f"figure-7-4-{args.impl}.png"
-        figure_7_4(results[0]["series"], math.hypot(2.48, 2.48), path,
+        scale = math.hypot(2.48, 2.48)            # the error is normalised by Trinity's diagonal
+        figure_7_4(results[0]["series"], scale, path,
                    f"Trinity, 500 particles, {args.impl}: real error and particle probability per cycle")
+        rrd = rerun_series(results[0]["series"], scale, path.with_suffix(".rrd"), f"figure-7-4-{args.impl}")
         if not args.json:
-            print(f"PNG: {path}")
+            print(f"PNG: {path}\nRerun: {rrd}")
     return 0

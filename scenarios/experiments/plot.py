@@ -41,3 +41,19 @@ def figure_7_4(series: dict, error_scale_m: float, path: Path, title: str) -> Pa
     path.parent.mkdir(parents=True, exist_ok=True)
     img.save(path)
     return path
+
+
+def rerun_series(series: dict, error_scale_m: float, path: Path, run_id: str) -> Path:
+    """The same series as figure_7_4 saved as a Rerun recording (.rrd): metrics/error_normalised,
+    metrics/p_max, metrics/p_min on the `cycle` timeline."""
+    import rerun as rr
+    rec = rr.RecordingStream("simrob-experiments", recording_id=run_id, send_properties=False)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rec.save(path)
+    for k, tick in enumerate(series["tick"]):
+        rec.set_time("cycle", sequence=int(tick))
+        rec.log("metrics/error_normalised", rr.Scalars(min(1.0, series["error_m"][k] / error_scale_m)))
+        rec.log("metrics/p_max", rr.Scalars(float(series["p_max"][k])))
+        rec.log("metrics/p_min", rr.Scalars(float(series["p_min"][k])))
+    rec.flush()
+    return path
