@@ -15,6 +15,7 @@ import numpy as np
 
 NDARRAY_EXT = 1
 _ALLOWED_KINDS = "biufc"  # bool, int, uint, float, complex
+_PLAIN = frozenset({int, float, str, bool, bytes, type(None)})
 
 
 class CodecError(ValueError):
@@ -37,6 +38,8 @@ def _canonical(value: Any, path: str = "v") -> Any:
         header = msgpack.packb([array.dtype.str, list(array.shape)], use_bin_type=True)
         return msgpack.ExtType(NDARRAY_EXT, header + array.tobytes())
     if isinstance(value, (list, tuple)):
+        if all(type(item) in _PLAIN for item in value):  # fast path: msgpack encodes these canonically
+            return list(value)
         return [_canonical(item, f"{path}[{i}]") for i, item in enumerate(value)]
     if isinstance(value, dict):
         for k in value:

@@ -77,17 +77,20 @@ class Conductor:
         self._arm_watchdog()
 
     def _on_checkpoint(self, keyexpr: str, payload: bytes) -> None:
-        role = self.keys.last_segment(keyexpr)
-        try:
-            envelope = Envelope.decode(bytes(payload))
-        except CodecError:
-            self.dropped += 1
-            return
-        if envelope.owner == role:
-            self.checkpoints[role] = bytes(payload)
+        """Keep each role's latest checkpoint as it came; it is checked when a restarted role asks."""
+        self.checkpoints[self.keys.last_segment(keyexpr)] = bytes(payload)
 
     def _serve_checkpoints(self, selector: str) -> list[tuple[str, bytes]]:
-        return [(self.keys.state(role), payload) for role, payload in sorted(self.checkpoints.items())]
+        replies = []
+        for role, payload in sorted(self.checkpoints.items()):
+            try:
+                owner = Envelope.decode(payload).owner
+            except CodecError:
+                self.dropped += 1
+                continue
+            if owner == role:
+                replies.append((self.keys.state(role), payload))
+        return replies
 
     # -- presence -----------------------------------------------------------------------------------------------
     def _on_alive(self, keyexpr: str, alive: bool) -> None:

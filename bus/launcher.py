@@ -93,7 +93,7 @@ class LocalStack:
 
 
 def run_zenoh(scenario: Scenario, run_dir: Path, run_id: str, record: bool, missing_timeout_s: float = 30.0,
-              on_tick=None) -> RunResult:
+              on_tick=None, extra_sinks: list | None = None) -> RunResult:
     """Run `scenario` as separate processes over a local Zenoh router; raises SimulationError on failure."""
     stack = LocalStack(scenario, run_dir, run_id, record)
     started = time.perf_counter()
@@ -101,7 +101,7 @@ def run_zenoh(scenario: Scenario, run_dir: Path, run_id: str, record: bool, miss
         stack.start_router()
         stack.start_roles()
         summary = run_conductor(scenario, stack.endpoint, run_id, stack.secrets, record, missing_timeout_s,
-                                on_tick=on_tick)
+                                on_tick=on_tick, taps=extra_sinks)
     finally:
         stack.stop()
     wall_s = time.perf_counter() - started

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from bus.codec import CodecError, Envelope, digest
 from bus.errors import SimulationError
 from bus.keys import CONTROL_ROLES, GROUND_TRUTH_KEYS, RunKeys, split_key, valid_name
@@ -116,7 +118,9 @@ class Node:
 
     def _restore(self, checkpoint: dict[str, Any]) -> None:
         self.participant.restore(checkpoint["state"])
-        self.ctx.rng.restore(checkpoint["rng"])
+        rng = dict(checkpoint["rng"])
+        rng["ring"] = [int(word) for word in rng["ring"]]
+        self.ctx.rng.restore(rng)
         self.seqs = dict(checkpoint["seqs"])
         self.own = {entry: {int(s): bytes(b) for s, b in hist} for entry, hist in checkpoint["own"].items()}
         self.last_done = Done.decode(checkpoint["done"])
@@ -224,7 +228,9 @@ class Node:
         self.transport.put(self.keys.done(self.role), done.encode())
 
     def _checkpoint(self, done: Done) -> None:
-        checkpoint = {"tick": done.tick, "state": self.participant.state(), "rng": self.ctx.rng.state(),
+        rng = self.ctx.rng.state()
+        rng["ring"] = np.asarray(rng["ring"], dtype=np.uint32)  # one array instead of 250 msgpack ints
+        checkpoint = {"tick": done.tick, "state": self.participant.state(), "rng": rng,
                       "seqs": self.seqs, "done": done.encode(),
                       "own": {e: [[s, b] for s, b in sorted(h.items())] for e, h in sorted(self.own.items())}}
         seq = done.tick + 1

@@ -71,15 +71,23 @@ def run_recorder(endpoint: str, run_id: str, credentials: Path | None, sinks: li
 
 
 def run_conductor(scenario: Scenario, endpoint: str, run_id: str, credentials: Path | None, record: bool,
-                  missing_timeout_s: float, on_tick=None) -> RunSummary:
-    """Conduct the run over Zenoh until it ends (or aborts); returns its summary."""
+                  missing_timeout_s: float, on_tick=None, taps: list[TickSink] | None = None) -> RunSummary:
+    """Conduct the run over Zenoh until it ends (or aborts); returns its summary. `taps` follow every
+    closed tick from here (a viewer) without holding the run up."""
     transport = connect(endpoint, CONDUCTOR, credentials)
+    tap = RecordNode(RunKeys(run_id), transport, list(taps), checkpoints=False, lockstep=False) if taps else None
+    if tap:
+        tap.start()
     summaries: list[RunSummary] = []
     required = list(scenario.role_names) + ([RECORDER] if record else [])
     conductor = Conductor(RunKeys(run_id), transport, required, scenario.ticks, scenario.dt_s,
                           missing_timeout_s=missing_timeout_s, on_finish=summaries.append, on_tick=on_tick)
     conductor.start()
     transport.loop.run(until=lambda: bool(summaries))
+    if tap:
+        transport.loop.drain()
+        for sink in tap.sinks:
+            sink.close({"fingerprint": summaries[0].fingerprint})
     time.sleep(0.05)  # let the final grant leave before the session closes
     transport.close()
     return summaries[0]

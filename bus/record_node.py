@@ -24,8 +24,12 @@ class RecordNode:
     """The `recorder` role: due at every grant, it persists the previous tick (named by the grant's
     manifest, with the grant's fingerprint) and only then answers done, so no tick is ever missed."""
 
-    def __init__(self, keys: RunKeys, transport: Transport, sinks: list[TickSink], checkpoints: bool = True):
+    def __init__(self, keys: RunKeys, transport: Transport, sinks: list[TickSink], checkpoints: bool = True,
+                 lockstep: bool = True):
+        """lockstep=False makes a tap: it follows every closed tick (e.g. for a viewer) but the run does
+        not wait for it, and it says nothing on the bus."""
         self.keys, self.transport, self.sinks, self.checkpoints = keys, transport, sinks, checkpoints
+        self.lockstep = lockstep
         self.replica = Replica(keys)
         self.grants: dict[int, bytes] = {}
         self.pending: Grant | None = None
@@ -39,6 +43,8 @@ class RecordNode:
         t = self.transport
         t.subscribe(self.keys.grant, lambda _k, p: self._on_grant(p))
         t.subscribe(self.keys.bb_all, self._on_sample)
+        if not self.lockstep:
+            return
         if self.checkpoints:
             t.query(self.keys.state(RECORDER), self._on_checkpoint)
         else:
@@ -75,7 +81,7 @@ class RecordNode:
             return
         if not grant.final:
             self.grants.setdefault(grant.tick, bytes(payload))
-        if RECORDER not in grant.due:
+        if RECORDER not in grant.due and not (not self.lockstep and grant.prev >= 0):
             if grant.final and not grant.due:
                 self.summary = {"fingerprint": grant.fingerprint.hex(), "last_tick": grant.prev}
                 self.finished = True
@@ -108,6 +114,8 @@ class RecordNode:
         self.persisted = grant.prev
         for old in [t for t in self.grants if t < grant.prev]:
             del self.grants[old]
+        if not self.lockstep:
+            return
         done = Done(RECORDER, grant.tick, {}, None, (), self.replica.dropped, self.replica.forged, "recorder")
         self.last_done = done
         if self.checkpoints:

@@ -55,22 +55,29 @@ def cmd_run(args) -> int:
         run_dir.mkdir(parents=True, exist_ok=True)
         _clear_recording(run_dir)
     on_tick, stop_progress = _progress(scenario.ticks, args.json)
+    viewer = []
+    if args.view:
+        from recorder.rerun_view import RerunSink
+        viewer.append(RerunSink(scenario, run_id, spawn=True))
     try:
         if args.transport == "inproc":
-            sinks = []
+            sinks = list(viewer)
             if record:
                 from recorder.writer import RunWriter
-                sinks.append(RunWriter(run_dir / "run.mcap", scenario, run_id,
-                                       list(scenario.role_names)))
+                sinks.append(RunWriter(run_dir / "run.mcap", scenario, run_id, list(scenario.role_names)))
             result = run_scenario(scenario, sinks=sinks, run_id=run_id, on_tick=on_tick)
         else:
-            result = run_zenoh(scenario, run_dir, run_id, record, missing_timeout_s=args.timeout, on_tick=on_tick)
+            result = run_zenoh(scenario, run_dir, run_id, record, missing_timeout_s=args.timeout, on_tick=on_tick,
+                               extra_sinks=viewer)
     finally:
         stop_progress()
     report = result.as_dict()
     report.update({"scenario": scenario.name, "seed": scenario.seed})
     if record:
         report["recording"] = str(run_dir / "run.mcap")
+        if not args.no_rrd:
+            from recorder.rerun_view import rrd_from_recording
+            report["rrd"] = str(rrd_from_recording(run_dir))
     if args.json:
         print(json.dumps(report))
     else:
@@ -80,7 +87,7 @@ def cmd_run(args) -> int:
               f"real-time factor {rtf:.1f}x")
         print(f"  dropped      {result.dropped}   forged {result.forged}   pauses {result.summary.pauses}")
         if record:
-            print(f"  recording    {report['recording']}")
+            print(f"  recording    {report['recording']}" + (f"   view: simrob view {run_dir}" if "rrd" in report else ""))
         print(f"  fingerprint  {result.fingerprint}")
     return EXIT_OK
 
@@ -203,6 +210,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs", help="folder of run folders (default: runs)")
     p.add_argument("--no-record", action="store_true", help="do not write runs/<run_id>/run.mcap")
     p.add_argument("--timeout", type=float, default=30.0, help="seconds a required role may be missing")
+    p.add_argument("--view", action="store_true", help="stream the run to a Rerun viewer as it goes")
+    p.add_argument("--no-rrd", action="store_true", help="do not save runs/<run_id>/run.rrd after the run")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     p.set_defaults(func=cmd_run)
 
@@ -237,6 +246,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-record", action="store_true", help="do not wait for a recorder")
     p.add_argument("--timeout", type=float, default=60.0, help="seconds a required role may be missing")
     p.set_defaults(func=cmd_conductor)
+
+    from recorder import cli_support
+    p = cli_support.add_replay_arguments(sub.add_parser("replay", help="re-run a recording; live roles are "
+                                                                      "compared with what was recorded"))
+    p.set_defaults(func=cli_support.run_replay)
+    p = cli_support.add_inspect_arguments(sub.add_parser("inspect", help="what a recording holds"))
+    p.set_defaults(func=cli_support.run_inspect)
+    p = cli_support.add_view_arguments(sub.add_parser("view", help="open a recording in the Rerun viewer"))
+    p.set_defaults(func=cli_support.run_view)
 
     p = sub.add_parser("bench", help="benchmarks: " + ", ".join(BENCHES))
     p.add_argument("name", choices=BENCHES)

@@ -1,0 +1,158 @@
+"""`simrob bench clock`: ticks per second of the lockstep, in-process and over Zenoh, against a bare barrier.
+
+All three numbers come from the same run on the same machine, so their ratios mean something even when
+the machine is loaded: the framework over Zenoh against the bare barrier is the figure of merit.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import queue
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+from bus.participant import Participant
+
+ROLES = 7
+
+
+class Idle(Participant):
+    """A participant that does no work: steps every tick and publishes nothing."""
+
+    period = 1
+
+
+def _idle_scenario(folder: Path, ticks: int):
+    from scenarios.loader import load_scenario
+    roles = "".join(f'[roles.idle{i}]\nimpl = "bench.clock:Idle"\n' for i in range(ROLES))
+    path = folder / "idle.toml"
+    path.write_text(f'[run]\nname = "idle"\nseed = 1\ndt_s = 0.05\nticks = {ticks}\n{roles}')
+    return load_scenario(path)
+
+
+class _Rate:
+    """Ticks per second between the first and the last tick closed (start-up excluded)."""
+
+    def __init__(self) -> None:
+        self.first: float | None = None
+        self.last = 0.0
+        self.count = 0
+
+    def __call__(self, _tick, _grant) -> None:
+        now = time.perf_counter()
+        if self.first is None:
+            self.first = now
+        self.last = now
+        self.count += 1
+
+    @property
+    def ticks_per_s(self) -> float:
+        return (self.count - 1) / (self.last - self.first)
+
+
+def framework_inproc(scenario) -> float:
+    from bus.inproc import run_scenario
+    rate = _Rate()
+    run_scenario(scenario, on_tick=rate)
+    return rate.ticks_per_s
+
+
+def framework_zenoh(scenario, folder: Path) -> float:
+    from bus.launcher import run_zenoh
+    rate = _Rate()
+    run_zenoh(scenario, folder / "run", "bench-clock", record=False, on_tick=rate)
+    return rate.ticks_per_s
+
+
+def _bare_client(endpoint: str, index: int) -> None:
+    """One answering process of the bare barrier: on every grant, put an 8-byte done (main thread)."""
+    import zenoh
+    from bus.acl import client_config
+    session = zenoh.open(zenoh.Config.from_json5(client_config([endpoint], None, None)))
+    done = session.declare_publisher(f"bare/done/{index}", express=True)
+    grants: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+    session.declare_subscriber("bare/grant", lambda sample: grants.put(sample.payload.to_bytes()))
+    session.liveliness().declare_token(f"bare/alive/{index}")
+    while (payload := grants.get()) != b"stop":
+        done.put(payload)
+    session.close()
+
+
+def bare_barrier(ticks: int) -> float:
+    """One granting process (here) and ROLES answering processes through a plain router (no ACL)."""
+    import zenoh
+    from bus.acl import client_config
+    from bus.process import free_port, wait_for_port
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    router = zenoh.open(zenoh.Config.from_json5(json.dumps({
+        "mode": "router", "listen": {"endpoints": [endpoint]},
+        "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}}})))
+    wait_for_port("127.0.0.1", port, 10)
+    clients = [subprocess.Popen([sys.executable, "-m", "bench.clock", "--bare-client", endpoint, str(i)])
+               for i in range(ROLES)]
+    session = zenoh.open(zenoh.Config.from_json5(client_config([endpoint], None, None)))
+    alive: set[str] = set()
+    all_alive = threading.Event()
+
+    def on_alive(sample):
+        alive.add(str(sample.key_expr))
+        if len(alive) == ROLES:
+            all_alive.set()
+
+    session.liveliness().declare_subscriber("bare/alive/*", on_alive, history=True)
+    dones: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+    session.declare_subscriber("bare/done/*", lambda sample: dones.put(sample.payload.to_bytes()))
+    grant = session.declare_publisher("bare/grant", express=True)
+    all_alive.wait(30)
+    time.sleep(0.3)
+    started = time.perf_counter()
+    for tick in range(ticks):
+        if tick == 1:
+            started = time.perf_counter()
+        grant.put(tick.to_bytes(8, "little"))
+        for _ in range(ROLES):
+            dones.get(timeout=10)
+    elapsed = time.perf_counter() - started
+    grant.put(b"stop")
+    for client in clients:
+        client.wait(10)
+    session.close()
+    router.close()
+    return (ticks - 1) / elapsed
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="simrob bench clock", description=__doc__)
+    parser.add_argument("--ticks", type=int, default=2000)
+    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--bare-client", nargs=2, metavar=("ENDPOINT", "INDEX"), help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.bare_client:
+        _bare_client(args.bare_client[0], int(args.bare_client[1]))
+        return 0
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        scenario = _idle_scenario(folder, args.ticks)
+        bare = bare_barrier(args.ticks)
+        zenoh_rate = framework_zenoh(scenario, folder)
+        inproc = framework_inproc(scenario)
+    report = {"participants": ROLES, "ticks": args.ticks, "bare_barrier_ticks_per_s": bare,
+              "zenoh_ticks_per_s": zenoh_rate, "inproc_ticks_per_s": inproc,
+              "zenoh_over_bare": zenoh_rate / bare, "inproc_over_bare": inproc / bare}
+    if args.json:
+        print(json.dumps(report))
+    else:
+        print(f"lockstep clock, {ROLES} participants doing no work, {args.ticks} ticks")
+        print(f"  bare Zenoh barrier      {bare:9.0f} ticks/s   1.00x")
+        print(f"  framework over Zenoh    {zenoh_rate:9.0f} ticks/s   {zenoh_rate / bare:.2f}x of bare")
+        print(f"  framework in-process    {inproc:9.0f} ticks/s   {inproc / bare:.2f}x of bare")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
