@@ -74,7 +74,12 @@ class Conductor:
         t.serve(f"{self.keys.prefix}/state/**", self._serve_checkpoints)
         t.watch_alive(self.keys.alive_all, self._on_alive)
         self.missing_since = time.monotonic()
+        self._roll_call()
         self._arm_watchdog()
+
+    def _roll_call(self) -> None:
+        """Ask every role present to say hello again (they may have started before this conductor)."""
+        self.transport.put(self.keys.ctl("roll_call"), b"")
 
     def _on_checkpoint(self, keyexpr: str, payload: bytes) -> None:
         """Keep each role's latest checkpoint as it came; it is checked when a restarted role asks."""
@@ -115,6 +120,8 @@ class Conductor:
         if self.finished:
             return
         missing = self.missing()
+        if any(role in self.alive for role in missing):
+            self._roll_call()
         if missing and self.missing_since is not None:
             if time.monotonic() - self.missing_since > self.missing_timeout_s:
                 tick = self.grant.tick if self.grant else None

@@ -87,6 +87,7 @@ class Node:
         self.last_done: Done | None = None
         self.fetching = False
         self.finished = False
+        self.announced = False
         self.steps = 0
 
     # -- start-up -------------------------------------------------------------------------------------------
@@ -100,6 +101,7 @@ class Node:
         for key in self.reads:
             t.subscribe(self.keys.bb(key), self._on_sample)
         t.serve(self.keys.bb_of_role(self.role), self._serve_own)
+        t.subscribe(self.keys.ctl("roll_call"), lambda _k, _p: self._announce())
         if self.checkpoints:
             t.query(self.keys.state(self.role), self._on_checkpoint)
         else:
@@ -127,6 +129,14 @@ class Node:
 
     def _hello(self) -> None:
         self.transport.declare_alive(self.keys.alive(self.role))
+        self.announced = True
+        self._announce()
+
+    def _announce(self) -> None:
+        """Say hello: the first tick wanted (after a restart, the next one) and the wake-on keys. Repeated
+        whenever the conductor calls the roll, so start-up order does not matter."""
+        if not self.announced:
+            return
         first = self.participant.first_tick() if self.last_done is None else self.last_done.next
         hello = Done(self.role, -1, {}, first, tuple(self.participant.wakes_on), impl=self.impl,
                      extra={"resumed_at": -1 if self.last_done is None else self.last_done.tick})

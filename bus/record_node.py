@@ -38,6 +38,7 @@ class RecordNode:
         self.finished = False
         self.fetching = False
         self.summary: dict = {}
+        self.announced = False
 
     def start(self) -> None:
         t = self.transport
@@ -45,6 +46,7 @@ class RecordNode:
         t.subscribe(self.keys.bb_all, self._on_sample)
         if not self.lockstep:
             return
+        t.subscribe(self.keys.ctl("roll_call"), lambda _k, _p: self._announce())
         if self.checkpoints:
             t.query(self.keys.state(RECORDER), self._on_checkpoint)
         else:
@@ -65,6 +67,12 @@ class RecordNode:
 
     def _hello(self) -> None:
         self.transport.declare_alive(self.keys.alive(RECORDER))
+        self.announced = True
+        self._announce()
+
+    def _announce(self) -> None:
+        if not self.announced:
+            return
         hello = Done(RECORDER, -1, {}, None, (), impl="recorder",
                      extra={"resumed_at": self.persisted})
         self.transport.put(self.keys.done(RECORDER), hello.encode())

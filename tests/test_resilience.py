@@ -85,3 +85,17 @@ def test_a_control_role_reading_ground_truth_fails_to_start_and_the_run_names_it
     scenario = load_scenario(path)
     with pytest.raises(SimulationError, match="localizer"):
         run_zenoh(scenario, tmp_path / "run", "broken", record=False, missing_timeout_s=3.0)
+
+
+def test_roles_started_before_the_conductor_are_found_by_its_roll_call(counters, tmp_path):
+    """Start-up order does not matter: the roles say hello again when the conductor calls the roll."""
+    stack = LocalStack(counters, tmp_path, "order", record=True)
+    try:
+        stack.start_router()
+        stack.start_roles()
+        time.sleep(4.0)  # every role is up and has said hello to nobody
+        summary = run_conductor(counters, stack.endpoint, stack.run_id, stack.secrets, True, 20.0)
+    finally:
+        stack.stop()
+    assert summary.error is None
+    assert summary.fingerprint == run_scenario(counters).fingerprint
