@@ -152,3 +152,19 @@ def test_checkpoint_restores_the_same_outputs_and_swaps_implementation(tmp_path)
     other.restore(state)                              # another implementation: starts around the estimate
     centre = other.filter.particles[:, :2].mean(axis=0)
     assert np.hypot(*(centre - np.array([state["last"]["pose"][0], state["last"]["pose"][1]]))) < 0.03
+
+
+def test_map_updates_reach_the_sensor_model(tmp_path):
+    scenario = load_scenario(write_scenario(tmp_path, 'init = "known"'))
+    loc, _ = run_ticks(scenario, ticks=2)
+    front = np.array([[1.1, 0.5], [1.2, 0.5], [1.2, 0.55], [1.1, 0.55]])    # 30 cm ahead of the start
+    pose = np.array([[1.15, 0.2, math.pi / 2]])
+    before = loc.filter.model.simulate(pose)[0, 0]                              # sensor 0 looks ahead
+    entries = {"functional/map_updates": Entry({"version": 1, "ops": [{"op": "add", "id": "box", "points_m": front,
+                                                                       "closed": True}]}, 1, 1)}
+    loc.step(2, Snapshot("localizer", 2, frozenset(Localizer.reads), entries))
+    assert loc.filter.model.simulate(pose)[0, 0] < before - 0.3
+    assert not loc.filter.inside.is_free(np.array([[1.15, 0.52]]))[0]
+    bad = {"functional/map_updates": Entry({"version": 2, "ops": [{"op": "remove", "id": "nope"}]}, 2, 1)}
+    loc.step(3, Snapshot("localizer", 3, frozenset(Localizer.reads), bad))
+    assert loc.dropped == 1 and loc.map_version == 1
