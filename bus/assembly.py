@@ -24,7 +24,7 @@ def make_participant(scenario: Scenario, spec: RoleSpec, impl: str | None = None
 
 
 def make_node(scenario: Scenario, role: str, keys: RunKeys, transport: Transport, impl: str | None = None,
-              checkpoints: bool = True) -> Node:
+              checkpoints: bool = True, takeover: dict | None = None) -> Node:
     """The Node of one role of `scenario`; ScenarioError when the scenario has no such role."""
     try:
         spec = scenario.role(role)
@@ -32,4 +32,5 @@ def make_node(scenario: Scenario, role: str, keys: RunKeys, transport: Transport
         raise ScenarioError(str(scenario.path), "roles", f"there is no role {role!r}",
                             f"use one of: {', '.join(scenario.role_names)}") from None
     participant, ctx = make_participant(scenario, spec, impl)
-    return Node(participant, role, ctx, keys, transport, impl=impl or spec.impl, checkpoints=checkpoints)
+    return Node(participant, role, ctx, keys, transport, impl=impl or spec.impl, checkpoints=checkpoints,
+                takeover=takeover)

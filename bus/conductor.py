@@ -5,7 +5,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
-from bus.codec import CodecError, Envelope
+from bus.codec import CodecError, Envelope, decode_value, encode_value
 from bus.errors import SimulationError
 from bus.fingerprint import GENESIS, fold
 from bus.keys import RunKeys
@@ -65,6 +65,9 @@ class Conductor:
         self.missing_since: float | None = None
         self._regrant_armed = False
         self.dropped = 0
+        self.swap_requests: dict[str, dict] = {}
+        self.swapping: dict | None = None      # the swap in progress: role, impl, nonce, tick, phase
+        self.swaps: list[dict] = []            # swaps done: role, impl, tick (the first tick of the new one)
 
     # -- wiring -----------------------------------------------------------------------------------------------
     def start(self) -> None:
@@ -73,6 +76,7 @@ class Conductor:
         t.subscribe(self.keys.state_all, self._on_checkpoint)
         t.serve(f"{self.keys.prefix}/state/**", self._serve_checkpoints)
         t.watch_alive(self.keys.alive_all, self._on_alive)
+        t.subscribe(self.keys.ctl("swap/*"), self._on_swap_request)
         self.missing_since = time.monotonic()
         self._roll_call()
         self._arm_watchdog()
@@ -97,6 +101,51 @@ class Conductor:
                 replies.append((self.keys.state(role), payload))
         return replies
 
+    # -- hot-swap -------------------------------------------------------------------------------------------------
+    def _on_swap_request(self, keyexpr: str, payload: bytes) -> None:
+        role = self.keys.last_segment(keyexpr)
+        try:
+            request = decode_value(bytes(payload))
+            nonce, impl, at_tick = request["nonce"], request["impl"], request.get("at_tick")
+        except (CodecError, KeyError, TypeError):
+            self.dropped += 1
+            return
+        if (role not in self.required or role == RECORDER or not isinstance(nonce, str) or not isinstance(impl, str)
+                or not (at_tick is None or isinstance(at_tick, int))):
+            self.dropped += 1
+            return
+        self.swap_requests[role] = {"role": role, "nonce": nonce, "impl": impl, "at_tick": at_tick}
+
+    def _due_swap(self, tick: int) -> dict | None:
+        """The swap to carry out before granting `tick`, if one was asked for by then."""
+        for role in sorted(self.swap_requests):
+            request = self.swap_requests[role]
+            if request["at_tick"] is None or request["at_tick"] <= tick:
+                return request
+        return None
+
+    def _begin_swap(self, request: dict, tick: int) -> None:
+        """Between two ticks: retire the running instance, then hand the role to the new one."""
+        del self.swap_requests[request["role"]]
+        self.swapping = {**request, "tick": tick, "phase": "retiring", "since": time.monotonic()}
+        self.transport.put(self.keys.ctl(f"retire/{request['role']}"), encode_value({"nonce": request["nonce"]}))
+        if request["role"] not in self.alive:
+            self._hand_over()
+
+    def _hand_over(self) -> None:
+        self.swapping["phase"] = "handing over"
+        role = self.swapping["role"]
+        self.transport.put(self.keys.ctl(f"takeover/{role}"), encode_value({"nonce": self.swapping["nonce"]}))
+
+    def _swap_done(self) -> None:
+        swap = self.swapping
+        self.swapping = None
+        record = {"role": swap["role"], "impl": swap["impl"], "tick": swap["tick"],
+                  "wall_s": time.monotonic() - swap["since"]}
+        self.swaps.append(record)
+        self.transport.put(self.keys.ctl("swapped"), encode_value({k: record[k] for k in ("role", "impl", "tick")}))
+        self._grant_next(prev=self.grant.prev, manifest=self.grant.manifest)
+
     # -- presence -----------------------------------------------------------------------------------------------
     def _on_alive(self, keyexpr: str, alive: bool) -> None:
         role = self.keys.last_segment(keyexpr)
@@ -105,6 +154,9 @@ class Conductor:
         else:
             self.alive.discard(role)
             self.hello.pop(role, None)
+            if self.swapping and self.swapping["role"] == role and self.swapping["phase"] == "retiring":
+                self._hand_over()
+                return
             leaving = self.grant is not None and self.grant.final and role not in self.grant.due
             if role in self.required and self.started and not self.finished and not leaving:
                 self.pauses += 1
@@ -118,6 +170,12 @@ class Conductor:
 
     def _watchdog(self) -> None:
         if self.finished:
+            return
+        if self.swapping and time.monotonic() - self.swapping["since"] > self.missing_timeout_s > 0:
+            role = self.swapping["role"]
+            self._finish(SimulationError(role, self.swapping["tick"], self.keys.ctl(f"takeover/{role}"),
+                                         f"the swap did not complete within {self.missing_timeout_s:g} s "
+                                         f"(phase: {self.swapping['phase']})"))
             return
         missing = self.missing()
         if any(role in self.alive for role in missing):
@@ -160,6 +218,14 @@ class Conductor:
 
     def _on_hello(self, hello: Done) -> None:
         role = hello.role
+        swap = self.swapping
+        if swap and swap["role"] == role:
+            if hello.extra.get("nonce") != swap["nonce"] or swap["phase"] != "handing over":
+                return
+            self.hello[role] = hello
+            self.wakes_on[role] = hello.wakes_on
+            self._swap_done()
+            return
         self.hello[role] = hello
         if role not in self.next_due or not self.started:
             self.next_due[role] = hello.next
@@ -201,6 +267,11 @@ class Conductor:
     def _grant_next(self, prev: int, manifest: dict[str, int]) -> None:
         wanted = [t for t in self.next_due.values() if t is not None and t < self.end_tick]
         recorder = [RECORDER] if RECORDER in self.required and prev >= 0 else []
+        if wanted and self._due_swap(min(wanted)) is not None and self.swapping is None:
+            self.grant = Grant(min(wanted), min(wanted) * self.dt_ns, (), prev, manifest, dict(self.latest),
+                               self.fingerprint)  # not published: kept so the swap can resume from here
+            self._begin_swap(self._due_swap(min(wanted)), min(wanted))
+            return
         if wanted:
             tick = min(wanted)
             due = sorted({r for r, t in self.next_due.items() if t == tick} | set(recorder))

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable
 
 from bus.codec import Envelope
@@ -15,6 +15,15 @@ from bus.transport import InprocHub
 from scenarios.model import Scenario
 
 Observer = Callable[[int, dict[str, Any]], None]
+
+
+@dataclass(frozen=True)
+class Swap:
+    """Hand `role` to a new instance of `impl` just before tick `at_tick`."""
+
+    role: str
+    impl: str
+    at_tick: int
 
 
 @dataclass
@@ -30,12 +39,14 @@ class RunResult:
     transport: str
     run_id: str
     summary: RunSummary
+    swaps: list[dict] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
         return {"fingerprint": self.fingerprint, "ticks": self.ticks, "sim_s": self.sim_s, "wall_s": self.wall_s,
                 "real_time_factor": self.sim_s / self.wall_s if self.wall_s > 0 else None,
                 "transport": self.transport, "dropped": self.dropped, "forged": self.forged, "run_id": self.run_id,
-                "pauses": self.summary.pauses, "steps": self.summary.steps}
+                "pauses": self.summary.pauses, "steps": self.summary.steps,
+                "swaps": [{k: v for k, v in s.items() if k != "wall_s"} for s in self.swaps]}
 
 
 class ObserverSink:
@@ -57,9 +68,11 @@ class ObserverSink:
 
 def run_scenario(scenario: Scenario, observer: Observer | None = None, sinks: list[TickSink] | None = None,
                  run_id: str = "inproc", impl_overrides: dict[str, str] | None = None,
-                 on_tick: Callable[[int, Any], None] | None = None, hub: InprocHub | None = None) -> RunResult:
+                 on_tick: Callable[[int, Any], None] | None = None, hub: InprocHub | None = None,
+                 swaps: list[Swap] | None = None) -> RunResult:
     """Run `scenario` to its end in this process. `observer(tick, writes)` sees every tick's decoded writes;
-    `sinks` (e.g. an MCAP writer) get every tick as it closes; `hub` lets a test put on the bus too.
+    `sinks` (e.g. an MCAP writer) get every tick as it closes; `hub` lets a test put on the bus too;
+    `swaps` hot-swap roles at tick boundaries, as `simrob swap` does in a distributed run.
     Raises SimulationError when the run fails."""
     hub = hub or InprocHub()
     keys = RunKeys(run_id)
@@ -69,8 +82,12 @@ def run_scenario(scenario: Scenario, observer: Observer | None = None, sinks: li
     conductor = Conductor(keys, hub.transport(), required, scenario.ticks, scenario.dt_s, missing_timeout_s=0.0,
                           on_finish=summaries.append, on_tick=on_tick)
     overrides = impl_overrides or {}
-    nodes = [make_node(scenario, role, keys, hub.transport(), impl=overrides.get(role), checkpoints=False)
-             for role in scenario.role_names]
+    swapped = {swap.role for swap in swaps or []}
+    nodes = [make_node(scenario, role, keys, hub.transport(), impl=overrides.get(role),
+                       checkpoints=role in swapped) for role in scenario.role_names]
+    nodes += [make_node(scenario, swap.role, keys, hub.transport(), impl=swap.impl, checkpoints=True,
+                        takeover={"nonce": f"swap-{i}", "at_tick": swap.at_tick})
+              for i, swap in enumerate(swaps or [])]
     recorder = RecordNode(keys, hub.transport(), all_sinks, checkpoints=False) if all_sinks else None
     started = time.perf_counter()
     conductor.start()
@@ -94,4 +111,4 @@ def run_scenario(scenario: Scenario, observer: Observer | None = None, sinks: li
     dropped = conductor.dropped + sum(r.dropped for r in replicas)  # exact: every component is here
     forged = sum(r.forged for r in replicas)
     return RunResult(summary.fingerprint, summary.ticks, summary.sim_s, wall_s, dropped, forged,
-                     "inproc", run_id, summary)
+                     "inproc", run_id, summary, conductor.swaps)

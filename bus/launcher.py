@@ -1,6 +1,7 @@
 """The embedded default of `simrob run`: a router and one process per role on loopback, conducted from here."""
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -15,6 +16,7 @@ from bus.process import free_port, run_conductor, wait_for_port
 from scenarios.model import Scenario
 
 STOP_GRACE_S = 10.0
+STACK_FILE = "stack.json"
 
 
 def _cli(*args: str) -> list[str]:
@@ -45,7 +47,16 @@ class LocalStack:
         self.processes[name] = process
         return process
 
+    def write_stack_file(self) -> None:
+        """runs/<run_id>/stack.json: where this run's router is, so `simrob swap --run ID` can join it."""
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        (self.run_dir / STACK_FILE).write_text(json.dumps({
+            "endpoint": self.endpoint, "credentials": str(self.secrets.resolve()),
+            "scenario": str(self.scenario.path), "seed": self.scenario.seed, "ticks": self.scenario.ticks,
+            "run_id": self.run_id}, indent=1))
+
     def start_router(self) -> None:
+        self.write_stack_file()
         roles = list(self.scenario.role_names)
         Credentials.generate(roles + [RECORDER, OPERATOR, ROUTER_USER]).write(self.secrets)
         self._spawn("router", ["router", *self.common(), "--listen", self.endpoint,
@@ -53,6 +64,12 @@ class LocalStack:
         if not wait_for_port("127.0.0.1", self.port, 20.0):
             raise SimulationError("router", None, self.endpoint, "the router did not start listening within 20 s; "
                                   f"see {self.logs / 'router.log'}")
+
+    def start_swap(self, role: str, impl: str | None = None, at_tick: int | None = None) -> subprocess.Popen:
+        """A new instance of `role` that takes over from the running one at a tick boundary."""
+        args = ["swap", role, *self.common(), "--connect", self.endpoint, "--credentials", str(self.secrets)]
+        args += (["--impl", impl] if impl else []) + (["--at-tick", str(at_tick)] if at_tick is not None else [])
+        return self._spawn(f"{role}-swap", args)
 
     def start_role(self, role: str, impl: str | None = None) -> subprocess.Popen:
         args = ["node", role, *self.common(), "--connect", self.endpoint, "--credentials", str(self.secrets)]

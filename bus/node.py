@@ -5,7 +5,7 @@ from typing import Any
 
 import numpy as np
 
-from bus.codec import CodecError, Envelope, digest
+from bus.codec import CodecError, Envelope, decode_value, digest, encode_value
 from bus.errors import SimulationError
 from bus.keys import CONTROL_ROLES, GROUND_TRUTH_KEYS, RunKeys, split_key, valid_name
 from bus.messages import Done, Grant
@@ -76,9 +76,11 @@ class Node:
     """Runs one Participant for one role over any Transport (DESIGN §4 step 2, §5, §8 crash recovery)."""
 
     def __init__(self, participant: Participant, role: str, ctx: Context, keys: RunKeys, transport: Transport,
-                 impl: str = "", checkpoints: bool = True):
+                 impl: str = "", checkpoints: bool = True, takeover: dict | None = None):
+        """takeover: a swap request `{"nonce": str, "at_tick": int | None}` this instance makes to replace
+        the running instance of its role; it stays silent until the conductor hands the role over."""
         self.participant, self.role, self.ctx, self.keys, self.transport = participant, role, ctx, keys, transport
-        self.impl, self.checkpoints = impl, checkpoints
+        self.impl, self.checkpoints, self.takeover = impl, checkpoints, takeover
         self.reads: tuple[str, ...] = ()
         self.replica = Replica(keys)
         self.seqs: dict[str, int] = {}
@@ -102,10 +104,39 @@ class Node:
             t.subscribe(self.keys.bb(key), self._on_sample)
         t.serve(self.keys.bb_of_role(self.role), self._serve_own)
         t.subscribe(self.keys.ctl("roll_call"), lambda _k, _p: self._announce())
-        if self.checkpoints:
+        t.subscribe(self.keys.ctl(f"retire/{self.role}"), self._on_retire)
+        if self.takeover is not None:
+            t.subscribe(self.keys.ctl(f"takeover/{self.role}"), self._on_takeover)
+            self._ask_to_swap()
+        elif self.checkpoints:
             t.query(self.keys.state(self.role), self._on_checkpoint)
         else:
             self._hello()
+
+    # -- hot-swap -------------------------------------------------------------------------------------------
+    def _ask_to_swap(self) -> None:
+        request = {"impl": self.impl, **self.takeover}
+        self.transport.put(self.keys.ctl(f"swap/{self.role}"), encode_value(request))
+
+    def _on_retire(self, _keyexpr: str, payload: bytes) -> None:
+        """The conductor hands this role to another instance: leave at this tick boundary."""
+        try:
+            nonce = decode_value(bytes(payload)).get("nonce")
+        except (CodecError, AttributeError):
+            self.replica.dropped += 1
+            return
+        if self.takeover is None or nonce != self.takeover["nonce"]:
+            self.finished = True
+            self.transport.withdraw_alive(self.keys.alive(self.role))
+
+    def _on_takeover(self, _keyexpr: str, payload: bytes) -> None:
+        try:
+            nonce = decode_value(bytes(payload)).get("nonce")
+        except (CodecError, AttributeError):
+            self.replica.dropped += 1
+            return
+        if nonce == self.takeover["nonce"] and not self.announced:
+            self.transport.query(self.keys.state(self.role), self._on_checkpoint)
 
     def _on_checkpoint(self, replies: list[tuple[str, bytes]]) -> None:
         for _key, payload in replies:
@@ -119,7 +150,10 @@ class Node:
         self._hello()
 
     def _restore(self, checkpoint: dict[str, Any]) -> None:
-        self.participant.restore(checkpoint["state"])
+        """Resume the runtime's part always; the participant's own state only for the same implementation
+        (another implementation starts cold, from the blackboard)."""
+        if checkpoint.get("impl", self.impl) == self.impl:
+            self.participant.restore(checkpoint["state"])
         rng = dict(checkpoint["rng"])
         rng["ring"] = [int(word) for word in rng["ring"]]
         self.ctx.rng.restore(rng)
@@ -136,10 +170,14 @@ class Node:
         """Say hello: the first tick wanted (after a restart, the next one) and the wake-on keys. Repeated
         whenever the conductor calls the roll, so start-up order does not matter."""
         if not self.announced:
+            if self.takeover is not None:  # a conductor that started after our request: ask again
+                self._ask_to_swap()
             return
         first = self.participant.first_tick() if self.last_done is None else self.last_done.next
-        hello = Done(self.role, -1, {}, first, tuple(self.participant.wakes_on), impl=self.impl,
-                     extra={"resumed_at": -1 if self.last_done is None else self.last_done.tick})
+        extra = {"resumed_at": -1 if self.last_done is None else self.last_done.tick}
+        if self.takeover is not None:
+            extra["nonce"] = self.takeover["nonce"]
+        hello = Done(self.role, -1, {}, first, tuple(self.participant.wakes_on), impl=self.impl, extra=extra)
         self.transport.put(self.keys.done(self.role), hello.encode())
 
     # -- serving the owner's history (for restarted readers) --------------------------------------------------
@@ -157,7 +195,7 @@ class Node:
         if grant.final:
             self.finished = True
             return
-        if self.role not in grant.due:
+        if self.finished or not self.announced or self.role not in grant.due:
             return
         if self.last_done is not None and grant.tick <= self.last_done.tick:
             if grant.tick == self.last_done.tick:  # our done may have been lost: say it again
@@ -240,7 +278,7 @@ class Node:
     def _checkpoint(self, done: Done) -> None:
         rng = self.ctx.rng.state()
         rng["ring"] = np.asarray(rng["ring"], dtype=np.uint32)  # one array instead of 250 msgpack ints
-        checkpoint = {"tick": done.tick, "state": self.participant.state(), "rng": rng,
+        checkpoint = {"tick": done.tick, "impl": self.impl, "state": self.participant.state(), "rng": rng,
                       "seqs": self.seqs, "done": done.encode(),
                       "own": {e: [[s, b] for s, b in sorted(h.items())] for e, h in sorted(self.own.items())}}
         seq = done.tick + 1

@@ -8,12 +8,15 @@ from pathlib import Path
 from bus.acl import CONDUCTOR, Credentials, client_config
 from bus.assembly import make_node
 from bus.conductor import RECORDER, Conductor, RunSummary
-from bus.errors import ScenarioError
+from bus.errors import ScenarioError, SimulationError
 from bus.keys import RunKeys
 from bus.loop import EventLoop
 from bus.record_node import RecordNode, TickSink
 from bus.zenoh_transport import ZenohTransport
 from scenarios.model import Scenario
+
+
+TAKEOVER_TIMEOUT_S = 60.0
 
 
 def own_password(credentials: Path | None, user: str) -> str | None:
@@ -50,13 +53,20 @@ def connect(endpoint: str, user: str | None, credentials: Path | None, loop: Eve
 
 
 def run_role(scenario: Scenario, role: str, endpoint: str, run_id: str, credentials: Path | None,
-             impl: str | None = None) -> int:
-    """Run one role until the run's final grant; returns how many steps it made."""
+             impl: str | None = None, takeover: dict | None = None) -> int:
+    """Run one role until the run's final grant (or until it is retired by a swap); returns its steps.
+    `takeover` makes it a new instance that replaces the running one (see Node)."""
     transport = connect(endpoint, role, credentials)
-    node = make_node(scenario, role, RunKeys(run_id), transport, impl=impl)
+    node = make_node(scenario, role, RunKeys(run_id), transport, impl=impl, takeover=takeover)
     node.start()
+    if takeover is not None:
+        transport.loop.call_later(TAKEOVER_TIMEOUT_S, lambda: None if node.announced else transport.loop.stop())
     transport.loop.run(until=lambda: node.finished)
     node.close()
+    if takeover is not None and not node.announced:
+        raise SimulationError(role, None, RunKeys(run_id).ctl(f"swap/{role}"),
+                              f"no conductor handed the role over within {TAKEOVER_TIMEOUT_S:g} s; "
+                              f"is the run still going at {endpoint}?")
     return node.steps
 
 

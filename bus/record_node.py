@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from typing import Protocol
 
-from bus.codec import CodecError, Envelope
+from bus.codec import CodecError, Envelope, decode_value
 from bus.conductor import RECORDER
 from bus.keys import RunKeys
 from bus.messages import Done, Grant
@@ -39,6 +39,7 @@ class RecordNode:
         self.fetching = False
         self.summary: dict = {}
         self.announced = False
+        self.events: list[tuple[str, int, dict]] = []
 
     def start(self) -> None:
         t = self.transport
@@ -47,6 +48,7 @@ class RecordNode:
         if not self.lockstep:
             return
         t.subscribe(self.keys.ctl("roll_call"), lambda _k, _p: self._announce())
+        t.subscribe(self.keys.ctl("swapped"), self._on_swapped)
         if self.checkpoints:
             t.query(self.keys.state(RECORDER), self._on_checkpoint)
         else:
@@ -76,6 +78,26 @@ class RecordNode:
         hello = Done(RECORDER, -1, {}, None, (), impl="recorder",
                      extra={"resumed_at": self.persisted})
         self.transport.put(self.keys.done(RECORDER), hello.encode())
+
+    def _on_swapped(self, _keyexpr: str, payload: bytes) -> None:
+        """A finished hot-swap: recorded as an event just before the first tick of the new instance."""
+        try:
+            event = decode_value(bytes(payload))
+            tick = int(event["tick"])
+        except (CodecError, KeyError, TypeError, ValueError):
+            self.replica.dropped += 1
+            return
+        if tick > self.persisted:
+            self.events.append(("swap", tick, event))
+
+    def _write_events(self, up_to_tick: int, sim_ns_per_tick: int) -> None:
+        due = sorted((e for e in self.events if e[1] <= up_to_tick), key=lambda e: (e[1], e[2]["role"]))
+        self.events = [e for e in self.events if e[1] > up_to_tick]
+        for kind, tick, payload in due:
+            for sink in self.sinks:
+                write_event = getattr(sink, "write_event", None)
+                if write_event is not None:
+                    write_event(kind, tick, tick * sim_ns_per_tick, payload)
 
     def _on_sample(self, keyexpr: str, payload: bytes) -> None:
         if self.replica.accept(keyexpr, payload) is not None and self.pending is not None:
@@ -116,6 +138,7 @@ class RecordNode:
         writes = [(k, self.replica.payload(k, grant.manifest[k])) for k in sorted(grant.manifest)]
         closed = self.grants[grant.prev]
         sim_ns = Grant.decode(closed).sim_ns
+        self._write_events(grant.prev, (grant.sim_ns - sim_ns) // max(1, grant.tick - grant.prev))
         for sink in self.sinks:
             sink.write_tick(grant.prev, sim_ns, closed, writes, grant.fingerprint)
             sink.flush()

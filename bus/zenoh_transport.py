@@ -17,6 +17,7 @@ class ZenohTransport:
         self.session = zenoh.open(zenoh.Config.from_json5(config_json5))
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._keep: list[object] = []
+        self._tokens: dict[str, zenoh.LivelinessToken] = {}
 
     def put(self, key: str, payload: bytes) -> None:
         publisher = self._publishers.get(key)
@@ -37,7 +38,12 @@ class ZenohTransport:
         self._keep.append(self.session.declare_subscriber(keyexpr, on_sample))
 
     def declare_alive(self, key: str) -> None:
-        self._keep.append(self.session.liveliness().declare_token(key))
+        self._tokens[key] = self.session.liveliness().declare_token(key)
+
+    def withdraw_alive(self, key: str) -> None:
+        token = self._tokens.pop(key, None)
+        if token is not None:
+            token.undeclare()
 
     def watch_alive(self, keyexpr: str, callback: AliveCallback) -> None:
         post = self.loop.post
@@ -80,7 +86,7 @@ class ZenohTransport:
                          consolidation=zenoh.ConsolidationMode.NONE, timeout=QUERY_TIMEOUT_S)
 
     def close(self) -> None:
-        for entity in self._keep:
+        for entity in self._keep + list(self._tokens.values()):
             undeclare = getattr(entity, "undeclare", None)
             if undeclare is not None:
                 try:
@@ -88,4 +94,5 @@ class ZenohTransport:
                 except Exception:  # noqa: BLE001 - closing must go on whatever one entity says
                     pass
         self._keep.clear()
+        self._tokens.clear()
         self.session.close()

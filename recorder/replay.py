@@ -188,6 +188,13 @@ def environment_changes(reader: RunReader) -> list[str]:
     return notes
 
 
+def recorded_swaps(reader: RunReader, live_roles: tuple[str, ...], last_tick: int) -> list:
+    """The hot-swaps of live roles in the recording, to carry out again at the same ticks."""
+    from bus.inproc import Swap
+    return [Swap(e.payload["role"], e.payload["impl"], e.tick) for e in reader.events()
+            if e.kind == "swap" and e.payload.get("role") in live_roles and e.tick <= last_tick]
+
+
 def replay(recording: str | Path, live: list[str] | None = None, until: int | None = None,
            impl_overrides: dict[str, str] | None = None, workdir: Path | None = None) -> ReplayResult:
     """Re-run a recording: roles in `live` (default: all) run their current code (or `impl_overrides[role]`,
@@ -224,7 +231,8 @@ def replay(recording: str | Path, live: list[str] | None = None, until: int | No
                       if spec.name in played else spec for spec in scenario.roles)
         resim = replace(scenario, roles=specs, ticks=last + 1, seed=reader.metadata["seed"])
         comparer = _Comparer(reader.ticks(), last)
-        run = run_scenario(resim, sinks=[comparer], run_id=reader.metadata["run_id"], impl_overrides=overrides)
+        run = run_scenario(resim, sinks=[comparer], run_id=reader.metadata["run_id"], impl_overrides=overrides,
+                           swaps=recorded_swaps(reader, live_roles, last))
         comparer.finish()
     replayed_last = comparer.replayed_last
     recorded_fp = reader.fingerprint_at(last)

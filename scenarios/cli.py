@@ -139,6 +139,36 @@ def cmd_node(args) -> int:
     return EXIT_OK
 
 
+def cmd_swap(args) -> int:
+    """Become the new instance of ROLE in a running run; it takes over at a tick boundary and runs on."""
+    import uuid
+    from bus.launcher import STACK_FILE
+    from bus.process import run_role
+    from scenarios.loader import load_scenario
+
+    if args.run:
+        stack_file = Path(args.out) / args.run / STACK_FILE
+        try:
+            stack = json.loads(stack_file.read_text())
+        except (OSError, ValueError) as exc:
+            raise ScenarioError(str(stack_file), "run", f"no running run {args.run!r} here ({exc})",
+                                "give --run RUN_ID of a `simrob run` in progress, or --connect/--scenario") from exc
+        endpoint, credentials, run_id = stack["endpoint"], stack["credentials"], stack["run_id"]
+        scenario = load_scenario(stack["scenario"]).with_overrides(seed=stack["seed"], ticks=stack["ticks"])
+    else:
+        if not (args.connect and args.scenario):
+            raise ScenarioError("simrob swap", "--run", "say which run to join",
+                                "give --run RUN_ID, or --connect ENDPOINT --scenario S [--credentials F]")
+        scenario = _scenario(args)
+        endpoint, credentials = args.connect, args.credentials
+        run_id = args.run_id or default_run_id(scenario)
+    takeover = {"nonce": uuid.uuid4().hex, "at_tick": args.at_tick}
+    steps = run_role(scenario, args.role, endpoint, run_id, Path(credentials) if credentials else None,
+                     impl=args.impl, takeover=takeover)
+    print(json.dumps({"role": args.role, "impl": args.impl, "steps": steps}))
+    return EXIT_OK
+
+
 def cmd_router(args) -> int:
     import zenoh
     from bus.acl import ROUTER_USER, access_control, router_config
@@ -231,6 +261,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--impl", help="another implementation module:Class for this role")
     p.add_argument("--out", default="runs", help="recorder only: the run folder to write run.mcap into")
     p.set_defaults(func=cmd_node)
+
+    p = sub.add_parser("swap", help="hot-swap one role of a running run (this process becomes the new one)")
+    p.add_argument("role")
+    p.add_argument("--impl", help="another implementation module:Class (default: the scenario's own)")
+    p.add_argument("--at-tick", type=int, help="take over just before this tick (default: the next boundary)")
+    p.add_argument("--run", help="the run id of a `simrob run` on this machine (reads runs/<id>/stack.json)")
+    p.add_argument("--out", default="runs", help="folder of run folders (default: runs)")
+    p.add_argument("--connect", help="or: the router's endpoint")
+    p.add_argument("--credentials", help="with --connect: the credentials file")
+    p.add_argument("--scenario", help="with --connect: the run's scenario")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--ticks", type=int)
+    p.add_argument("--run-id")
+    p.set_defaults(func=cmd_swap)
 
     p = sub.add_parser("router", help="a Zenoh router with the run's access control")
     _add_scenario_options(p, positional=False)

@@ -84,3 +84,13 @@ class Watcher(Participant):
 
     def restore(self, state: dict[str, Any]) -> None:
         self.woken = state["woken"]
+
+
+class SkewedCounter(Counter):
+    """Another implementation of a counter, for hot-swap examples: each step adds one more."""
+
+    def step(self, tick: int, bb: Snapshot) -> dict[str, Any]:
+        outputs = super().step(tick, bb)
+        self.count = (self.count + 1) % MODULUS
+        outputs["count"]["count"] = self.count
+        return outputs
