@@ -40,3 +40,22 @@ base-image:
 
 image: base-image
 	docker build --build-arg BASE=$(BASE_IMAGE) -t $(IMAGE) .
+
+# Docker compose: `make compose-up` runs SCENARIO (default trinity) with SEED to its end in containers
+# and records it in runs/<scenario>-s<seed>/ (an earlier recording there is removed first).
+SEED    ?= 1
+COMPOSE ?= $(shell docker compose version >/dev/null 2>&1 && echo "docker compose" || echo docker-compose)
+COMPOSE_ENV := SCENARIO=$(SCENARIO) SEED=$(SEED) UID=$$(id -u) GID=$$(id -g)
+
+.PHONY: secrets compose-up compose-down
+
+secrets: setup
+	$(PY) docker/make_secrets.py --scenario $(SCENARIO) --out secrets
+
+compose-up: secrets image
+	mkdir -p runs/$(SCENARIO)-s$(SEED)
+	rm -f runs/$(SCENARIO)-s$(SEED)/run*.mcap runs/$(SCENARIO)-s$(SEED)/run.json
+	$(COMPOSE_ENV) $(COMPOSE) up --abort-on-container-exit --exit-code-from conductor
+
+compose-down:
+	$(COMPOSE_ENV) $(COMPOSE) down -v

@@ -1,0 +1,100 @@
+# The full stack of one run: the router with the run's access control, the conductor, the recorder
+# and one service per role of the scenario, all from the image simrob:latest (`make image`).
+#
+#   make secrets                                   # per-user passwords in ./secrets (never committed)
+#   docker compose up --abort-on-container-exit --exit-code-from conductor
+#   docker-compose up --abort-on-container-exit --exit-code-from conductor    # Compose v1
+#
+# Variables (environment or .env): SCENARIO (default trinity), SEED (1), TICKS (the scenario's),
+# RUN_ID (<scenario>-s<seed>), IMAGE (simrob:latest), SECRETS_DIR (./secrets), RUNS_DIR (./runs),
+# UID and GID (1000: the owner of the files the recorder writes to RUNS_DIR/<run id>/).
+#
+# Every container gets only its own secret, bind-mounted read-only at /run/secrets/credentials; the
+# router gets the dictionary of every user. The conductor's exit ends the run: it prints one JSON
+# line with the fingerprint, and compose stops the rest. Roles and the recorder stay up after their
+# last tick until then, so that an early exit of one of them does not cut the recording short.
+#
+# Adding a role to the scenario is one more block under `services` like `world` below, named after
+# the role, with its secret file.
+
+x-simrob: &simrob
+  image: ${IMAGE:-simrob:latest}
+  environment: &run
+    SCENARIO: ${SCENARIO:-trinity}
+    SEED: ${SEED:-1}
+    TICKS: ${TICKS:-}
+    RUN_ID: ${RUN_ID:-}
+  # The shell adds the run's options to the arguments: the scenario, seed, ticks and run id.
+  entrypoint:
+    - sh
+    - -c
+    - &run_options >-
+      RUN="$${RUN_ID:-$$SCENARIO-s$$SEED}";
+      set -- "$$@" --scenario "$$SCENARIO" --seed "$$SEED" --run-id "$$RUN" $${TICKS:+--ticks "$$TICKS"}
+      $${OUT_DIR:+--out "$$OUT_DIR/$$RUN"};
+      if [ -z "$${LINGER:-}" ]; then exec simrob "$$@"; fi;
+      trap 'exit 0' TERM INT;
+      simrob "$$@" || exit $$?;
+      sleep infinity & wait
+    - simrob
+
+# A role of the scenario: `command` is its name; its secret is SECRETS_DIR/<role>.
+x-role: &role
+  <<: *simrob
+  environment: &role_env
+    <<: *run
+    LINGER: "1"
+  depends_on: &after_router
+    router:
+      condition: service_healthy
+  entrypoint:
+    - sh
+    - -c
+    - *run_options
+    - simrob
+    - node
+    - --connect
+    - tcp/router:7447
+    - --credentials
+    - /run/secrets/credentials
+
+services:
+  router:
+    <<: *simrob
+    command: [router, --listen, "tcp/0.0.0.0:7447", --credentials, /run/secrets/credentials]
+    volumes:
+      - {type: bind, source: "${SECRETS_DIR:-./secrets}/credentials.txt", target: /run/secrets/credentials, read_only: true}
+    healthcheck:
+      test: [CMD, python, -c, "import socket; socket.create_connection(('127.0.0.1', 7447), 1).close()"]
+      interval: 1s
+      timeout: 2s
+      retries: 30
+
+  conductor:
+    <<: *simrob
+    depends_on: *after_router
+    command: [conductor, --connect, tcp/router:7447, --credentials, /run/secrets/credentials]
+    volumes:
+      - {type: bind, source: "${SECRETS_DIR:-./secrets}/conductor", target: /run/secrets/credentials, read_only: true}
+
+  recorder:
+    <<: *role
+    command: recorder
+    environment:
+      <<: *role_env
+      OUT_DIR: /simrob/runs
+    user: "${UID:-1000}:${GID:-1000}"
+    volumes:
+      - {type: bind, source: "${SECRETS_DIR:-./secrets}/recorder", target: /run/secrets/credentials, read_only: true}
+      - {type: bind, source: "${RUNS_DIR:-./runs}", target: /simrob/runs}
+
+  # One block per role of the scenario.
+  world:
+    <<: *role
+    command: world
+    volumes: [{type: bind, source: "${SECRETS_DIR:-./secrets}/world", target: /run/secrets/credentials, read_only: true}]
+
+  vital:
+    <<: *role
+    command: vital
+    volumes: [{type: bind, source: "${SECRETS_DIR:-./secrets}/vital", target: /run/secrets/credentials, read_only: true}]
