@@ -28,8 +28,9 @@ WRONG_POSES = [(0.45, 2.0, 0.0), (1.9, 2.1, math.pi), (2.15, 0.6, math.pi / 2), 
 
 
 #: The thesis sets the "low dispersion" limit per environment (§6.2.3.1); 2 cm is its Trinity value, it gives
-#: none for PIPCA (where it measured 2.83 cm while localized), so we use 5 cm there.
-PIPCA_DISPERSION_M = 0.05
+#: none for PIPCA (where it measured 2.83 cm while localized); our PIPCA clouds are wider (the jitter
+#: below), so we use 10 cm and a 15 cm group radius there.
+PIPCA_DISPERSION_M = 0.10
 #: Particle jitter and likelihood-field width for the PIPCA robot (30 x 50 cm at 0.7 m/s, sonars to 5 m):
 #: the defaults suit the 6 x 8 cm Trinity robot; with them 100 particles lose the pose in the corridor.
 PIPCA_NOISE = {"noise_xy_m": 0.005, "noise_theta_rad": 0.01, "sigma_hit_m": 0.2}
@@ -88,7 +89,7 @@ def report_global(results: list[dict]) -> list[str]:
 def jobs_pipca(args) -> list[dict]:
     return [{"set": "pipca", "scenario": "pipca", "seed": s, "ticks": args.ticks, "impl": args.impl,
              "params": {"particles": 100, "init": "known", "table_cell_m": 0.05, "table_n_theta": 180,
-                        "localized_dispersion_m": PIPCA_DISPERSION_M, **PIPCA_NOISE}}
+                        "localized_dispersion_m": PIPCA_DISPERSION_M, "group_radius_m": 0.15, **PIPCA_NOISE}}
             for s in range(1, args.seeds + 1)]
 
 
