@@ -113,6 +113,41 @@ class Envelope:
         return Envelope(tick, owner, seq, obj["v"])
 
 
+def peek_envelope(data: bytes) -> tuple[int, str, int]:
+    """(tick, owner, seq) of an envelope without decoding its value (for the recorder, which keeps bytes).
+
+    The value is only skipped over, so its structure is checked but not its arrays' contents.
+    """
+    unpacker = msgpack.Unpacker(raw=False, strict_map_key=True)
+    unpacker.feed(data)
+    try:
+        if unpacker.read_map_header() != 4:
+            raise CodecError("an envelope is a map with exactly the fields tick, owner, seq, v")
+        fields = {}
+        for name in ("owner", "seq", "tick"):
+            key = unpacker.unpack()
+            if key != name:
+                raise CodecError("an envelope is a map with exactly the fields tick, owner, seq, v")
+            fields[name] = unpacker.unpack()
+        if unpacker.unpack() != "v":
+            raise CodecError("an envelope is a map with exactly the fields tick, owner, seq, v")
+        unpacker.skip()
+        if unpacker.tell() != len(data):
+            raise CodecError("trailing bytes after the envelope")
+    except CodecError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - msgpack raises many types on garbage
+        raise CodecError(f"not valid msgpack: {exc}") from exc
+    tick, owner, seq = fields["tick"], fields["owner"], fields["seq"]
+    if not (isinstance(tick, int) and not isinstance(tick, bool) and tick >= 0):
+        raise CodecError("envelope field tick must be a non-negative integer")
+    if not (isinstance(seq, int) and not isinstance(seq, bool) and seq >= 1):
+        raise CodecError("envelope field seq must be a positive integer")
+    if not isinstance(owner, str):
+        raise CodecError("envelope field owner must be a string")
+    return tick, owner, seq
+
+
 def digest(data: bytes) -> bytes:
     """SHA-256 of encoded bytes (32 bytes)."""
     return hashlib.sha256(data).digest()

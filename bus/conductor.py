@@ -1,11 +1,14 @@
 """The lockstep clock (DESIGN §4): grants ticks, waits for every due role, folds the fingerprint."""
 from __future__ import annotations
 
+import logging
+import os
 import time
+from pathlib import Path
 from dataclasses import dataclass, field
 from typing import Callable
 
-from bus.codec import CodecError, Envelope, decode_value, encode_value
+from bus.codec import CodecError, decode_value, encode_value, peek_envelope
 from bus.errors import SimulationError
 from bus.fingerprint import GENESIS, fold
 from bus.keys import RunKeys
@@ -13,6 +16,8 @@ from bus.messages import Done, Grant
 from bus.transport import Transport
 
 RECORDER = "recorder"
+STALL_REPORT_S = 5.0  # say which roles hold a tick up once it has been open this long
+log = logging.getLogger("simrob.conductor")
 REGRANT_S = 1.0  # re-send an unanswered grant this often (a lost message must not stall the run)
 
 
@@ -29,6 +34,7 @@ class RunSummary:
     pauses: int
     steps: dict[str, int] = field(default_factory=dict)
     error: str | None = None
+    faults: list[dict] = field(default_factory=list)
 
 
 class Conductor:
@@ -41,8 +47,11 @@ class Conductor:
 
     def __init__(self, keys: RunKeys, transport: Transport, required: list[str], end_tick: int, dt_s: float,
                  missing_timeout_s: float = 30.0, on_finish: Callable[[RunSummary], None] | None = None,
-                 on_tick: Callable[[int, Grant], None] | None = None):
+                 on_tick: Callable[[int, Grant], None] | None = None, state_path: Path | None = None):
+        """state_path: a file the conductor saves its state to at every grant; a conductor started on an
+        existing one resumes the run where the previous one stopped (crash recovery)."""
         self.keys, self.transport, self.required = keys, transport, sorted(required)
+        self.state_path = state_path
         self.end_tick, self.dt_ns = end_tick, round(dt_s * 1e9)
         self.dt_s = dt_s
         self.missing_timeout_s = missing_timeout_s
@@ -68,9 +77,45 @@ class Conductor:
         self.swap_requests: dict[str, dict] = {}
         self.swapping: dict | None = None      # the swap in progress: role, impl, nonce, tick, phase
         self.swaps: list[dict] = []            # swaps done: role, impl, tick (the first tick of the new one)
+        self.faults: list[dict] = []           # roles that vanished or came back: role, kind, tick
+        self.vanished: set[str] = set()
+        self.last_progress = time.monotonic()
 
     # -- wiring -----------------------------------------------------------------------------------------------
+    # -- crash recovery -------------------------------------------------------------------------------------------
+    def _save(self) -> None:
+        if self.state_path is None:
+            return
+        state = {"grant": self.grant.encode(), "fingerprint": self.fingerprint, "latest": self.latest,
+                 "next_due": self.next_due, "wakes_on": {r: list(k) for r, k in self.wakes_on.items()},
+                 "counters": {r: list(c) for r, c in self.counters.items()}, "ticks": self.ticks,
+                 "steps": self.steps, "pauses": self.pauses, "dropped": self.dropped,
+                 "swaps": [{k: v for k, v in s.items() if k != "wall_s"} for s in self.swaps]}
+        partial = self.state_path.with_suffix(".partial")
+        partial.write_bytes(encode_value(state))
+        os.replace(partial, self.state_path)
+
+    def _load(self) -> bool:
+        """Resume from `state_path` when it holds a run in progress; False when there is nothing to resume."""
+        if self.state_path is None or not self.state_path.is_file():
+            return False
+        state = decode_value(self.state_path.read_bytes())
+        self.grant = Grant.decode(state["grant"])
+        self.fingerprint, self.latest = state["fingerprint"], dict(state["latest"])
+        self.next_due = dict(state["next_due"])
+        self.wakes_on = {r: tuple(k) for r, k in state["wakes_on"].items()}
+        self.counters = {r: tuple(c) for r, c in state["counters"].items()}
+        self.ticks, self.steps, self.dropped = state["ticks"], dict(state["steps"]), state["dropped"]
+        self.pauses = state["pauses"] + 1
+        self.swaps = list(state["swaps"])
+        self.started = True
+        return True
+
     def start(self) -> None:
+        resumed = self._load()
+        if resumed and self.grant.final and not self.grant.due:
+            self._finish(None)
+            return
         t = self.transport
         t.subscribe(self.keys.done_all, self._on_done)
         t.subscribe(self.keys.state_all, self._on_checkpoint)
@@ -79,27 +124,35 @@ class Conductor:
         t.subscribe(self.keys.ctl("swap/*"), self._on_swap_request)
         self.missing_since = time.monotonic()
         self._roll_call()
+        if resumed:
+            self._fault("conductor", "restarted")
         self._arm_watchdog()
+
+    def _fault(self, role: str, kind: str, **facts) -> None:
+        """Announce a fault (the recorder writes it to the recording's events/fault channel)."""
+        record = {"role": role, "kind": kind, "tick": self.grant.tick if self.grant else 0, **facts}
+        self.faults.append(record)
+        self.transport.put(self.keys.ctl("fault"), encode_value(record))
 
     def _roll_call(self) -> None:
         """Ask every role present to say hello again (they may have started before this conductor)."""
         self.transport.put(self.keys.ctl("roll_call"), b"")
 
     def _on_checkpoint(self, keyexpr: str, payload: bytes) -> None:
-        """Keep each role's latest checkpoint as it came; it is checked when a restarted role asks."""
-        self.checkpoints[self.keys.last_segment(keyexpr)] = bytes(payload)
+        """Keep each role's latest checkpoint as it came, after checking its header (owner, seq)."""
+        role = self.keys.last_segment(keyexpr)
+        try:
+            _tick, owner, _seq = peek_envelope(bytes(payload))
+        except CodecError:
+            self.dropped += 1
+            return
+        if owner != role:
+            self.dropped += 1
+            return
+        self.checkpoints[role] = bytes(payload)
 
     def _serve_checkpoints(self, selector: str) -> list[tuple[str, bytes]]:
-        replies = []
-        for role, payload in sorted(self.checkpoints.items()):
-            try:
-                owner = Envelope.decode(payload).owner
-            except CodecError:
-                self.dropped += 1
-                continue
-            if owner == role:
-                replies.append((self.keys.state(role), payload))
-        return replies
+        return [(self.keys.state(role), payload) for role, payload in sorted(self.checkpoints.items())]
 
     # -- hot-swap -------------------------------------------------------------------------------------------------
     def _on_swap_request(self, keyexpr: str, payload: bytes) -> None:
@@ -151,6 +204,8 @@ class Conductor:
         role = self.keys.last_segment(keyexpr)
         if alive:
             self.alive.add(role)
+            if role in self.hello:  # its hello came before its liveliness token
+                self._all_present()
         else:
             self.alive.discard(role)
             self.hello.pop(role, None)
@@ -161,6 +216,9 @@ class Conductor:
             if role in self.required and self.started and not self.finished and not leaving:
                 self.pauses += 1
                 self.missing_since = time.monotonic()
+                if role not in self.vanished:
+                    self.vanished.add(role)
+                    self._fault(role, "vanished")
 
     def missing(self) -> list[str]:
         return [r for r in self.required if r not in self.alive or r not in self.hello]
@@ -192,6 +250,12 @@ class Conductor:
             self._regrant_armed = not self._regrant_armed
             if not self._regrant_armed:  # every second watchdog round: re-send the open grant
                 self._publish_grant()
+            stalled_s = time.monotonic() - self.last_progress
+            if stalled_s > STALL_REPORT_S and self.swapping is None:
+                waiting = [r for r in self.grant.due if r not in self.done]
+                log.warning("tick %d open for %.0f s, waiting for done of %s", self.grant.tick, stalled_s,
+                            ", ".join(waiting) or "nobody")
+                self.last_progress = time.monotonic()
         self._arm_watchdog()
 
     # -- the clock ----------------------------------------------------------------------------------------------
@@ -226,17 +290,25 @@ class Conductor:
             self.wakes_on[role] = hello.wakes_on
             self._swap_done()
             return
+        if role in self.vanished:
+            self.vanished.discard(role)
+            self._fault(role, "back", resumed_after=hello.extra.get("resumed_at", -1))
         self.hello[role] = hello
         if role not in self.next_due or not self.started:
             self.next_due[role] = hello.next
         self.wakes_on[role] = hello.wakes_on
-        if not self.missing():
-            self.missing_since = None
-            if not self.started:
-                self.started = True
-                self._grant_next(prev=-1, manifest={})
-            elif self.grant is not None:
-                self._publish_grant()
+        self._all_present()
+
+    def _all_present(self) -> None:
+        """Once every required role is alive and has said hello: start the run, or resume it."""
+        if self.missing() or self.finished:
+            return
+        self.missing_since = None
+        if not self.started:
+            self.started = True
+            self._grant_next(prev=-1, manifest={})
+        elif self.grant is not None and self.swapping is None:
+            self._publish_grant()
 
     def _close_tick(self) -> None:
         grant = self.grant
@@ -281,6 +353,8 @@ class Conductor:
             self.grant = Grant(self.end_tick, self.end_tick * self.dt_ns, tuple(recorder), prev, manifest,
                                dict(self.latest), self.fingerprint, final=True)
         self.done = {}
+        self.last_progress = time.monotonic()
+        self._save()
         self._publish_grant()
         if self.grant.final and not recorder:
             self._finish(None)
@@ -296,12 +370,15 @@ class Conductor:
         final = Grant(self.end_tick, self.end_tick * self.dt_ns, (), prev, {}, dict(self.latest),
                       self.fingerprint, final=True)
         self.transport.put(self.keys.grant, final.encode())
+        if error is None:
+            self.grant = final
+            self._save()
         summary = RunSummary(
             fingerprint=self.fingerprint.hex(), ticks=self.ticks,
             last_tick=prev, sim_s=self.end_tick * self.dt_s,
             dropped=self.dropped + sum(d for d, _ in self.counters.values()),
             forged=sum(f for _, f in self.counters.values()),
             pauses=self.pauses, steps=dict(sorted(self.steps.items())),
-            error=None if error is None else str(error))
+            error=None if error is None else str(error), faults=list(self.faults))
         if self.on_finish is not None:
             self.on_finish(summary)

@@ -71,6 +71,12 @@ class LocalStack:
         args += (["--impl", impl] if impl else []) + (["--at-tick", str(at_tick)] if at_tick is not None else [])
         return self._spawn(f"{role}-swap", args)
 
+    def restart_router(self) -> None:
+        """Start the router again on the same endpoint with the same credentials (after it died)."""
+        self._spawn("router", ["router", *self.common(), "--listen", self.endpoint,
+                               "--credentials", str(self.secrets)] + ([] if self.acl else ["--no-acl"]))
+        wait_for_port("127.0.0.1", self.port, 20.0)
+
     def start_role(self, role: str, impl: str | None = None) -> subprocess.Popen:
         args = ["node", role, *self.common(), "--connect", self.endpoint, "--credentials", str(self.secrets)]
         if role == RECORDER:
@@ -78,6 +84,19 @@ class LocalStack:
         if impl:
             args += ["--impl", impl]
         return self._spawn(role, args)
+
+    def start_conductor(self, missing_timeout_s: float = 30.0) -> subprocess.Popen:
+        """The conductor as its own process (it saves its state to conductor.state and resumes from it)."""
+        args = ["conductor", *self.common(), "--connect", self.endpoint, "--credentials", str(self.secrets),
+                "--timeout", str(missing_timeout_s), "--state", str(self.run_dir / "conductor.state")]
+        if not self.record:
+            args.append("--no-record")
+        return self._spawn("conductor", args)
+
+    def conductor_report(self) -> dict:
+        """The JSON line the conductor process printed last (its summary)."""
+        lines = (self.logs / "conductor.log").read_text().strip().splitlines()
+        return json.loads(lines[-1])
 
     def start_roles(self) -> None:
         for role in self.scenario.role_names:

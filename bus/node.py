@@ -5,7 +5,7 @@ from typing import Any
 
 import numpy as np
 
-from bus.codec import CodecError, Envelope, decode_value, digest, encode_value
+from bus.codec import CodecError, Envelope, decode_value, digest, encode_value, peek_envelope
 from bus.errors import SimulationError
 from bus.keys import CONTROL_ROLES, GROUND_TRUTH_KEYS, RunKeys, split_key, valid_name
 from bus.messages import Done, Grant
@@ -31,8 +31,10 @@ def check_reads(role: str, reads: tuple[str, ...]) -> None:
 class Replica:
     """The last HISTORY envelopes of each key, accepted only from the key's owner; counts what it drops."""
 
-    def __init__(self, keys: RunKeys):
+    def __init__(self, keys: RunKeys, decode_values: bool = True):
+        """decode_values=False keeps only the bytes (Entry.value is None): the recorder needs no values."""
         self.keys = keys
+        self.decode_values = decode_values
         self.versions: dict[str, dict[int, Entry]] = {}
         self.raw: dict[str, dict[int, bytes]] = {}
         self.dropped = 0
@@ -44,19 +46,24 @@ class Replica:
         if key is None:
             self.dropped += 1
             return None
+        payload = bytes(payload)
         try:
-            envelope = Envelope.decode(bytes(payload))
+            if self.decode_values:
+                envelope = Envelope.decode(payload)
+                tick, owner, seq, value = envelope.tick, envelope.owner, envelope.seq, envelope.v
+            else:
+                (tick, owner, seq), value = peek_envelope(payload), None
         except CodecError:
             self.dropped += 1
             return None
-        if envelope.owner != split_key(key)[0]:
+        if owner != split_key(key)[0]:
             self.forged += 1
             return None
         versions = self.versions.setdefault(key, {})
-        if envelope.seq in versions:
+        if seq in versions:
             return None
-        versions[envelope.seq] = Entry(envelope.v, envelope.tick, envelope.seq)
-        self.raw.setdefault(key, {})[envelope.seq] = bytes(payload)
+        versions[seq] = Entry(value, tick, seq)
+        self.raw.setdefault(key, {})[seq] = payload
         for old in sorted(versions)[:-HISTORY]:
             del versions[old]
             del self.raw[key][old]
@@ -90,6 +97,7 @@ class Node:
         self.fetching = False
         self.finished = False
         self.announced = False
+        self.last_checkpoint: bytes | None = None
         self.steps = 0
 
     # -- start-up -------------------------------------------------------------------------------------------
@@ -173,6 +181,8 @@ class Node:
             if self.takeover is not None:  # a conductor that started after our request: ask again
                 self._ask_to_swap()
             return
+        if self.last_checkpoint is not None:  # a restarted conductor has lost the checkpoints it held
+            self.transport.put(self.keys.state(self.role), self.last_checkpoint)
         first = self.participant.first_tick() if self.last_done is None else self.last_done.next
         extra = {"resumed_at": -1 if self.last_done is None else self.last_done.tick}
         if self.takeover is not None:
@@ -282,7 +292,8 @@ class Node:
                       "seqs": self.seqs, "done": done.encode(),
                       "own": {e: [[s, b] for s, b in sorted(h.items())] for e, h in sorted(self.own.items())}}
         seq = done.tick + 1
-        self.transport.put(self.keys.state(self.role), Envelope(done.tick, self.role, seq, checkpoint).encode())
+        self.last_checkpoint = Envelope(done.tick, self.role, seq, checkpoint).encode()
+        self.transport.put(self.keys.state(self.role), self.last_checkpoint)
 
     def close(self) -> None:
         self.transport.close()

@@ -81,7 +81,8 @@ def run_recorder(endpoint: str, run_id: str, credentials: Path | None, sinks: li
 
 
 def run_conductor(scenario: Scenario, endpoint: str, run_id: str, credentials: Path | None, record: bool,
-                  missing_timeout_s: float, on_tick=None, taps: list[TickSink] | None = None) -> RunSummary:
+                  missing_timeout_s: float, on_tick=None, taps: list[TickSink] | None = None,
+                  state_path: Path | None = None) -> RunSummary:
     """Conduct the run over Zenoh until it ends (or aborts); returns its summary. `taps` follow every
     closed tick from here (a viewer) without holding the run up."""
     transport = connect(endpoint, CONDUCTOR, credentials)
@@ -91,7 +92,8 @@ def run_conductor(scenario: Scenario, endpoint: str, run_id: str, credentials: P
     summaries: list[RunSummary] = []
     required = list(scenario.role_names) + ([RECORDER] if record else [])
     conductor = Conductor(RunKeys(run_id), transport, required, scenario.ticks, scenario.dt_s,
-                          missing_timeout_s=missing_timeout_s, on_finish=summaries.append, on_tick=on_tick)
+                          missing_timeout_s=missing_timeout_s, on_finish=summaries.append, on_tick=on_tick,
+                          state_path=state_path)
     conductor.start()
     transport.loop.run(until=lambda: bool(summaries))
     if tap:

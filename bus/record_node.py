@@ -30,7 +30,7 @@ class RecordNode:
         not wait for it, and it says nothing on the bus."""
         self.keys, self.transport, self.sinks, self.checkpoints = keys, transport, sinks, checkpoints
         self.lockstep = lockstep
-        self.replica = Replica(keys)
+        self.replica = Replica(keys, decode_values=False)
         self.grants: dict[int, bytes] = {}
         self.pending: Grant | None = None
         self.persisted = -1
@@ -40,6 +40,7 @@ class RecordNode:
         self.summary: dict = {}
         self.announced = False
         self.events: list[tuple[str, int, dict]] = []
+        self.last_checkpoint: bytes | None = None
 
     def start(self) -> None:
         t = self.transport
@@ -48,7 +49,8 @@ class RecordNode:
         if not self.lockstep:
             return
         t.subscribe(self.keys.ctl("roll_call"), lambda _k, _p: self._announce())
-        t.subscribe(self.keys.ctl("swapped"), self._on_swapped)
+        t.subscribe(self.keys.ctl("swapped"), lambda k, p: self._on_event("swap", p))
+        t.subscribe(self.keys.ctl("fault"), lambda k, p: self._on_event("fault", p))
         if self.checkpoints:
             t.query(self.keys.state(RECORDER), self._on_checkpoint)
         else:
@@ -75,20 +77,23 @@ class RecordNode:
     def _announce(self) -> None:
         if not self.announced:
             return
+        if self.last_checkpoint is not None:
+            self.transport.put(self.keys.state(RECORDER), self.last_checkpoint)
         hello = Done(RECORDER, -1, {}, None, (), impl="recorder",
                      extra={"resumed_at": self.persisted})
         self.transport.put(self.keys.done(RECORDER), hello.encode())
 
-    def _on_swapped(self, _keyexpr: str, payload: bytes) -> None:
-        """A finished hot-swap: recorded as an event just before the first tick of the new instance."""
+    def _on_event(self, kind: str, payload: bytes) -> None:
+        """A hot-swap or a fault the conductor announced: recorded just before the tick it names."""
         try:
             event = decode_value(bytes(payload))
             tick = int(event["tick"])
+            event["role"]
         except (CodecError, KeyError, TypeError, ValueError):
             self.replica.dropped += 1
             return
-        if tick > self.persisted:
-            self.events.append(("swap", tick, event))
+        if tick > self.persisted and (kind, tick, event) not in self.events:
+            self.events.append((kind, tick, event))
 
     def _write_events(self, up_to_tick: int, sim_ns_per_tick: int) -> None:
         due = sorted((e for e in self.events if e[1] <= up_to_tick), key=lambda e: (e[1], e[2]["role"]))
@@ -152,7 +157,8 @@ class RecordNode:
         if self.checkpoints:
             state = {"persisted": self.persisted, "done": done.encode(),
                      "grants": [[t, g] for t, g in sorted(self.grants.items())]}
-            self.transport.put(self.keys.state(RECORDER), Envelope(grant.tick, RECORDER, grant.tick + 1, state).encode())
+            self.last_checkpoint = Envelope(grant.tick, RECORDER, grant.tick + 1, state).encode()
+            self.transport.put(self.keys.state(RECORDER), self.last_checkpoint)
         self.transport.put(self.keys.done(RECORDER), done.encode())
 
     def _fetch(self, grant: Grant) -> None:

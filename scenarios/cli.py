@@ -198,15 +198,33 @@ def cmd_conductor(args) -> int:
     scenario = _scenario(args)
     run_id = args.run_id or default_run_id(scenario)
     summary = run_conductor(scenario, args.connect, run_id, Path(args.credentials) if args.credentials else None,
-                            record=not args.no_record, missing_timeout_s=args.timeout)
+                            record=not args.no_record, missing_timeout_s=args.timeout,
+                            state_path=Path(args.state) if args.state else None)
     report = {"fingerprint": summary.fingerprint, "ticks": summary.ticks, "sim_s": summary.sim_s,
               "dropped": summary.dropped, "forged": summary.forged, "pauses": summary.pauses,
-              "error": summary.error, "transport": "zenoh", "run_id": run_id}
+              "error": summary.error, "transport": "zenoh", "run_id": run_id, "faults": summary.faults}
     print(json.dumps(report), flush=True)
     if summary.error:
         print(f"error: {summary.error}", file=sys.stderr)
         return EXIT_FAILED
     return EXIT_OK
+
+
+def cmd_chaos(args) -> int:
+    from bus.chaos import run_chaos
+    scenario = _scenario(args)
+    results = run_chaos(scenario, seed=args.fault_seed, only=args.only, keep=Path(args.keep) if args.keep else None)
+    rows = [vars(r) for r in results]
+    if args.json:
+        print(json.dumps(rows))
+    else:
+        print(f"chaos on {scenario.name} ({scenario.ticks} ticks), each fault at a random tick")
+        print(f"  {'fault':<22} {'tick':>5}  {'survived':<9} {'fingerprint equal':<18} {'ticks lost':>10} {'wall s':>7}")
+        for r in results:
+            print(f"  {r.fault:<22} {r.tick:>5}  {'yes' if r.survived else 'NO':<9} "
+                  f"{'yes' if r.fingerprint_equal else 'NO':<18} {r.ticks_lost:>10} {r.wall_s:>7.1f}"
+                  + (f"  {r.error}" if r.error else ""))
+    return EXIT_OK if all(r.survived and r.fingerprint_equal and r.ticks_lost == 0 for r in results) else EXIT_FAILED
 
 
 def cmd_bench(args) -> int:
@@ -289,6 +307,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--credentials")
     p.add_argument("--no-record", action="store_true", help="do not wait for a recorder")
     p.add_argument("--timeout", type=float, default=60.0, help="seconds a required role may be missing")
+    p.add_argument("--state", help="save the clock's state here at every tick; a conductor restarted on the "
+                                   "same file resumes the run")
     p.set_defaults(func=cmd_conductor)
 
     from recorder import cli_support
@@ -299,6 +319,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cli_support.run_inspect)
     p = cli_support.add_view_arguments(sub.add_parser("view", help="open a recording in the Rerun viewer"))
     p.set_defaults(func=cli_support.run_view)
+
+    p = sub.add_parser("chaos", help="kill, freeze and restart every part of a local run; a table of outcomes")
+    p.add_argument("scenario", nargs="?", default="counters")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--ticks", type=int, default=600)
+    p.add_argument("--fault-seed", type=int, default=1, help="seed of the faults' timing")
+    p.add_argument("--only", nargs="*", help="run only the faults whose text contains one of these words")
+    p.add_argument("--keep", help="leave every case's run folder (logs, recording) in this folder")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_chaos)
 
     p = sub.add_parser("bench", help="benchmarks: " + ", ".join(BENCHES))
     p.add_argument("name", choices=BENCHES)
@@ -313,7 +343,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import faulthandler
+    import logging
     args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(name)s: %(message)s", stream=sys.stderr)
+    faulthandler.register(signal.SIGUSR1)  # `kill -USR1 PID` prints where every thread of a process is
     try:
         return args.func(args)
     except ScenarioError as exc:

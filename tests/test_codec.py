@@ -47,3 +47,12 @@ def test_values_without_canonical_form_are_refused():
         encode_value({1: "x"})
     with pytest.raises(CodecError, match="dtype"):
         encode_value(np.array(["a"]))
+
+
+def test_peeking_an_envelope_reads_its_header_and_checks_the_rest():
+    from bus.codec import peek_envelope
+    payload = Envelope(7, "world", 3, {"ranges_m": np.ones(4)}).encode()
+    assert peek_envelope(payload) == (7, "world", 3)
+    for bad in (payload[:-3], payload + b"\x00", encode_value({"tick": 1}), b"\xc1"):
+        with pytest.raises(CodecError):
+            peek_envelope(bad)
