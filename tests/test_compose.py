@@ -15,7 +15,9 @@ import sys
 import threading
 
 import pytest
+import yaml
 
+from scenarios.loader import load_scenario
 from tests.conftest import REPO, last_json, run_cli
 
 IMAGE = "simrob:latest"
@@ -23,11 +25,10 @@ SCENARIO, SEED, TICKS = "trinity", 2, 2000
 RUN_ID = f"{SCENARIO}-s{SEED}"
 PROJECT = f"simrobtest{os.getpid()}"
 FORGED_PUTS = 10_000
-ROLES = ("world", "vital")
+ROLES = tuple(load_scenario(SCENARIO).role_names)
 BUILD_TIMEOUT_S = 1500
 RUN_TIMEOUT_S = 300
-
-pytestmark = [pytest.mark.docker, pytest.mark.timeout(BUILD_TIMEOUT_S + 2 * RUN_TIMEOUT_S)]
+BUILD_AND_RUN = pytest.mark.timeout(BUILD_TIMEOUT_S + 2 * RUN_TIMEOUT_S)  # the first test builds the image
 
 
 def _compose_command() -> list[str] | None:
@@ -48,6 +49,18 @@ def _problem() -> str | None:
     if _compose_command() is None:
         return "neither `docker compose` nor `docker-compose` is installed"
     return None
+
+
+def test_compose_file_has_one_service_per_role_each_with_only_its_own_secret():
+    """Checked without Docker: the default scenario's roles and the compose services agree."""
+    services = yaml.safe_load((REPO / "docker-compose.yml").read_text())["services"]
+    default = load_scenario("trinity")
+    assert set(services) == set(default.role_names) | {"router", "conductor", "recorder"}
+    for name, service in services.items():
+        secrets = [v["source"] for v in service["volumes"] if v["target"] == "/run/secrets/credentials"]
+        own = "credentials.txt" if name == "router" else name
+        assert secrets == [f"${{SECRETS_DIR:-./secrets}}/{own}"], name
+        assert all(v.get("read_only") for v in service["volumes"] if v["target"].startswith("/run/secrets"))
 
 
 @pytest.fixture(scope="module")
@@ -126,13 +139,13 @@ def compose_run(image, tmp_path_factory) -> dict:
         probes["anonymous"] = _docker_run(network, {}, "-c", ANONYMOUS)
 
     def forge() -> None:
-        mounts = {secrets / user: f"/s/{user}" for user in ("world", "vital", "operator")}
+        readers = ("operator", *ROLES)
+        mounts = {secrets / user: f"/s/{user}" for user in readers}
         mounts[REPO / "docker" / "ownership_probe.py"] = "/probe.py"
         probes["forge"] = _docker_run(network, mounts, "/probe.py", "--connect", "tcp/router:7447",
                                       "--run-id", RUN_ID, "--target", "vital/command", "--forger", "world=/s/world",
-                                      "--reader", "operator=/s/operator", "--reader", "vital=/s/vital",
-                                      "--reader", "world=/s/world", "--roles", ",".join(ROLES),
-                                      "--puts", str(FORGED_PUTS))
+                                      *[a for user in readers for a in ("--reader", f"{user}=/s/{user}")],
+                                      "--roles", ",".join(ROLES), "--puts", str(FORGED_PUTS))
 
     try:
         up = subprocess.Popen([*compose, "up", "--abort-on-container-exit", "--exit-code-from", "conductor"],
@@ -156,6 +169,8 @@ def compose_run(image, tmp_path_factory) -> dict:
             "forge": probes["forge"], "anonymous": probes["anonymous"], "log": log}
 
 
+@pytest.mark.docker
+@BUILD_AND_RUN
 def test_compose_run_ends_with_the_in_process_fingerprint(compose_run, host_run):
     summary = compose_run["summary"]
     assert summary["error"] is None
@@ -164,6 +179,8 @@ def test_compose_run_ends_with_the_in_process_fingerprint(compose_run, host_run)
     assert summary["dropped"] == 0
 
 
+@pytest.mark.docker
+@BUILD_AND_RUN
 def test_recording_on_the_runs_volume_is_byte_identical_to_the_hosts(compose_run, host_run):
     assert len(compose_run["recording"]) > 100_000
     assert compose_run["recording"] == host_run[1]
@@ -178,6 +195,8 @@ def forge_report(compose_run) -> dict:
     return report
 
 
+@pytest.mark.docker
+@BUILD_AND_RUN
 def test_forged_puts_from_a_container_with_another_roles_secret_never_arrive(forge_report, compose_run, host_run):
     assert forge_report["puts"] == FORGED_PUTS
     assert forge_report["readers"], forge_report
@@ -188,13 +207,17 @@ def test_forged_puts_from_a_container_with_another_roles_secret_never_arrive(for
     assert compose_run["summary"]["fingerprint"] == host_run[0]
 
 
+@pytest.mark.docker
+@BUILD_AND_RUN
 def test_every_role_and_the_operator_still_read_every_roles_writes(forge_report):
-    assert set(forge_report["readers"]) == {"operator", "vital", "world"}
+    assert set(forge_report["readers"]) == {"operator", *ROLES}
     for seen in forge_report["readers"].values():
         assert set(seen["honest"]) == set(ROLES)
         assert all(n > 0 for n in seen["honest"].values())
 
 
+@pytest.mark.docker
+@BUILD_AND_RUN
 def test_a_container_without_credentials_or_with_a_wrong_password_is_refused(forge_report, compose_run):
     anonymous = compose_run["anonymous"]
     assert anonymous.returncode == 0, anonymous.stderr[-3000:]

@@ -2,8 +2,8 @@
 their own, joined by veth pairs to a bridge, with 10.77.0.0/24 addresses that exist only inside them.
 
     ns router 10.77.0.1 ─┐
-    ns alpha  10.77.0.2 ─┤ world, recorder
-    ns beta   10.77.0.3 ─┼─ bridge (ns bridge)      conductor, vital
+    ns alpha  10.77.0.2 ─┤ recorder, roles 1, 3, ... of the scenario (world)
+    ns beta   10.77.0.3 ─┼─ bridge (ns bridge)      conductor, roles 2, 4, ... (vital)
     ns gamma  10.77.0.4 ─┘ probe: world's secret, 10,000 forged puts on vital/command
 
 The run over the bridge ends with the in-process fingerprint and recording bytes; no forged put reaches
@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pytest
 
+from scenarios.loader import load_scenario
 from tests.conftest import REPO, last_json, run_cli
 
 pytestmark = [pytest.mark.netns, pytest.mark.timeout(300)]
@@ -30,6 +31,7 @@ PORT = 7447
 ROUTER_ADDRESS = f"{SUBNET}.1"
 ENDPOINT = f"tcp/{ROUTER_ADDRESS}:{PORT}"
 HOSTS = ("router", "alpha", "beta", "gamma")
+ROLES = tuple(load_scenario(SCENARIO).role_names)
 FORGED_PUTS = 10_000
 SIMROB = str(Path(sys.executable).with_name("simrob"))
 RUN_TIMEOUT_S = 180
@@ -152,13 +154,13 @@ def spread_run(hosts, tmp_path_factory) -> dict:
         router = start("router", "router", SIMROB, "router", *run, "--listen", f"tcp/{ROUTER_ADDRESS}:{PORT}",
                        "--credentials", str(secrets / "credentials.txt"))
         _wait_for_line(logs / "router.log", "listening", router, 30)
+        readers = [a for user in ("operator", *ROLES) for a in ("--reader", f"{user}={secrets / user}")]
         start("probe", "gamma", sys.executable, str(REPO / "docker" / "ownership_probe.py"), "--connect", ENDPOINT,
               "--run-id", RUN_ID, "--target", "vital/command", "--forger", f"world={secrets / 'world'}",
-              "--reader", f"operator={secrets / 'operator'}", "--reader", f"vital={secrets / 'vital'}",
-              "--reader", f"world={secrets / 'world'}", "--roles", "world,vital", "--puts", str(FORGED_PUTS))
-        node("world", "alpha")
+              *readers, "--roles", ",".join(ROLES), "--puts", str(FORGED_PUTS))
         node("recorder", "alpha", "--out", str(out))
-        node("vital", "beta")
+        for number, role in enumerate(ROLES):
+            node(role, ("alpha", "beta")[number % 2])
         conductor = start("conductor", "beta", SIMROB, "conductor", *run, "--connect", ENDPOINT,
                           "--credentials", str(secrets / "conductor"))
         codes = {name: p.wait(timeout=RUN_TIMEOUT_S) for name, p in processes.items() if name != "router"}
@@ -199,9 +201,9 @@ def test_forged_puts_from_another_host_never_arrive_and_every_reader_sees_every_
     assert report["error"] is None, report
     assert report["puts"] == FORGED_PUTS
     assert report["anonymous_refused"] and report["wrong_password_refused"]
-    assert set(report["readers"]) == {"operator", "vital", "world"}
+    assert set(report["readers"]) == {"operator", *ROLES}
     for user, seen in report["readers"].items():
         assert seen["forged"] == 0, f"{user} received forged samples"
         assert seen["after_flood"] >= 20
-        assert set(seen["honest"]) == {"world", "vital"}
+        assert set(seen["honest"]) == set(ROLES)
     assert spread_run["summary"]["forged"] == 0
