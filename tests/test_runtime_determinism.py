@@ -40,3 +40,24 @@ def test_same_fingerprint_with_numpy_simd_kernels_disabled(counters):
                       env={"NPY_DISABLE_CPU_FEATURES": "AVX512_ICL AVX512_SPR X86_V4"})
     assert limited.returncode == 0, limited.stderr
     assert last_json(limited.stdout)["fingerprint"] == plain["fingerprint"] == run_scenario(counters).fingerprint
+
+
+@pytest.mark.parametrize("name", ["trinity", "trinity_movers", "pipca"])
+def test_shipped_worlds_are_deterministic_in_process_and_over_zenoh(name, tmp_path):
+    """Every role of the shipped scenario (world, driver, localizer when present), 150 ticks."""
+    scenario = load_scenario(name).with_overrides(ticks=150)
+    first, second = run_scenario(scenario), run_scenario(scenario)
+    assert first.fingerprint == second.fingerprint
+    over_zenoh = run_zenoh(scenario, tmp_path / "z", f"det-{name}", record=True)
+    assert over_zenoh.fingerprint == first.fingerprint
+    assert over_zenoh.dropped == 0 and over_zenoh.forged == 0
+
+
+def test_worlds_are_the_same_with_other_cpu_kernels_in_every_participant():
+    """numpy's SIMD dispatch and glibc's FMA variants changed (DESIGN §6) for every process of the run."""
+    plain = last_json(run_cli("run", "trinity", "--ticks", "150", "--no-record", "--json").stdout)
+    env = {"NPY_DISABLE_CPU_FEATURES": "AVX512_ICL AVX512_SPR X86_V4 AVX2 FMA3 X86_V3",
+           "GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX2,-FMA"}
+    limited = run_cli("run", "trinity", "--ticks", "150", "--no-record", "--json", env=env)
+    assert limited.returncode == 0, limited.stderr
+    assert last_json(limited.stdout)["fingerprint"] == plain["fingerprint"]
