@@ -14,6 +14,9 @@
 # line with the fingerprint, and compose stops the rest. Roles and the recorder stay up after their
 # last tick until then, so that an early exit of one of them does not cut the recording short.
 #
+# Two networks meet only at the router, as separate hosts would: `control` (conductor, recorder) and
+# `roles` (every role).
+#
 # Adding a role to the scenario is one more block under `services` like `world` below, named after
 # the role, with its secret file.
 
@@ -47,6 +50,7 @@ x-role: &role
   depends_on: &after_router
     router:
       condition: service_healthy
+  networks: [roles]
   entrypoint:
     - sh
     - -c
@@ -62,6 +66,7 @@ services:
   router:
     <<: *simrob
     command: [router, --listen, "tcp/0.0.0.0:7447", --credentials, /run/secrets/credentials]
+    networks: [control, roles]
     volumes:
       - {type: bind, source: "${SECRETS_DIR:-./secrets}/credentials.txt", target: /run/secrets/credentials, read_only: true}
     healthcheck:
@@ -73,6 +78,7 @@ services:
   conductor:
     <<: *simrob
     depends_on: *after_router
+    networks: [control]
     command: [conductor, --connect, tcp/router:7447, --credentials, /run/secrets/credentials]
     volumes:
       - {type: bind, source: "${SECRETS_DIR:-./secrets}/conductor", target: /run/secrets/credentials, read_only: true}
@@ -80,6 +86,7 @@ services:
   recorder:
     <<: *role
     command: recorder
+    networks: [control]
     environment:
       <<: *role_env
       OUT_DIR: /simrob/runs
@@ -98,3 +105,7 @@ services:
     <<: *role
     command: vital
     volumes: [{type: bind, source: "${SECRETS_DIR:-./secrets}/vital", target: /run/secrets/credentials, read_only: true}]
+
+networks:
+  control:
+  roles:

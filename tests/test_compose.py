@@ -2,7 +2,8 @@
 router keeps a container with another role's credentials, or none, off the roles' keys.
 
     host: simrob run --transport inproc ──> fingerprint, run.mcap
-    compose: router + conductor + recorder + world + vital ──> the same fingerprint, the same bytes
+    compose: router + conductor + recorder (network control) + world + vital (network roles)
+             ──> the same fingerprint, the same bytes
     probe container (world's secret) ──10,000 puts on vital/command──> router ──X──> honest readers
 """
 from __future__ import annotations
@@ -114,6 +115,11 @@ try:
 except Exception as exc:
     report.update(refused=True, reason=str(exc)[:200])
 report["listening_after"] = listening()
+try:
+    socket.gethostbyname("conductor")
+    report["sees_the_control_network"] = True
+except OSError:
+    report["sees_the_control_network"] = False
 print(json.dumps(report))
 """
 
@@ -132,7 +138,7 @@ def compose_run(image, tmp_path_factory) -> dict:
     env = dict(os.environ, SCENARIO=SCENARIO, SEED=str(SEED), TICKS=str(TICKS), IMAGE=image,
                SECRETS_DIR=str(secrets), RUNS_DIR=str(runs))
     compose = [*_compose_command(), "-p", PROJECT, "-f", str(REPO / "docker-compose.yml")]
-    network = f"{PROJECT}_default"
+    network = f"{PROJECT}_roles"
     probes: dict = {}
 
     def anonymous() -> None:
@@ -224,5 +230,6 @@ def test_a_container_without_credentials_or_with_a_wrong_password_is_refused(for
     report = last_json(anonymous.stdout)
     assert report["listening_before"] and report["listening_after"], "the router was not up around the attempt"
     assert report["refused"] is True
+    assert report["sees_the_control_network"] is False  # roles and the conductor meet only at the router
     assert forge_report["anonymous_refused"] is True
     assert forge_report["wrong_password_refused"] is True
