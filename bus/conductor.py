@@ -56,7 +56,7 @@ class Conductor:
         self.dt_s = dt_s
         self.missing_timeout_s = missing_timeout_s
         self.on_finish, self.on_tick = on_finish, on_tick
-        self.alive: set[str] = set()
+        self.alive_instances: dict[str, set[str]] = {}
         self.hello: dict[str, Done] = {}
         self.next_due: dict[str, int | None] = {}
         self.wakes_on: dict[str, tuple[str, ...]] = {}
@@ -79,6 +79,7 @@ class Conductor:
         self.swaps: list[dict] = []            # swaps done: role, impl, tick (the first tick of the new one)
         self.faults: list[dict] = []           # roles that vanished or came back: role, kind, tick
         self.vanished: set[str] = set()
+        self.instances: dict[str, str] = {}    # role -> the instance id that holds it
         self.last_progress = time.monotonic()
 
     # -- wiring -----------------------------------------------------------------------------------------------
@@ -127,6 +128,10 @@ class Conductor:
         if resumed:
             self._fault("conductor", "restarted")
         self._arm_watchdog()
+
+    def _welcome(self, role: str, instance: str) -> None:
+        """Tell the instances of `role` which one of them holds it (only that one steps)."""
+        self.transport.put(self.keys.ctl(f"welcome/{role}"), encode_value({"instance": instance, "holder": instance}))
 
     def _fault(self, role: str, kind: str, **facts) -> None:
         """Announce a fault (the recorder writes it to the recording's events/fault channel)."""
@@ -182,7 +187,7 @@ class Conductor:
         del self.swap_requests[request["role"]]
         self.swapping = {**request, "tick": tick, "phase": "retiring", "since": time.monotonic()}
         self.transport.put(self.keys.ctl(f"retire/{request['role']}"), encode_value({"nonce": request["nonce"]}))
-        if request["role"] not in self.alive:
+        if not self.is_alive(request["role"]):
             self._hand_over()
 
     def _hand_over(self) -> None:
@@ -201,27 +206,36 @@ class Conductor:
 
     # -- presence -----------------------------------------------------------------------------------------------
     def _on_alive(self, keyexpr: str, alive: bool) -> None:
-        role = self.keys.last_segment(keyexpr)
+        role, instance = keyexpr.split("/")[-2:]
+        present = self.alive_instances.setdefault(role, set())
         if alive:
-            self.alive.add(role)
+            present.add(instance)
             if role in self.hello:  # its hello came before its liveliness token
                 self._all_present()
-        else:
-            self.alive.discard(role)
-            self.hello.pop(role, None)
-            if self.swapping and self.swapping["role"] == role and self.swapping["phase"] == "retiring":
-                self._hand_over()
-                return
-            leaving = self.grant is not None and self.grant.final and role not in self.grant.due
-            if role in self.required and self.started and not self.finished and not leaving:
-                self.pauses += 1
-                self.missing_since = time.monotonic()
-                if role not in self.vanished:
-                    self.vanished.add(role)
-                    self._fault(role, "vanished")
+            return
+        present.discard(instance)
+        if self.instances.get(role, instance) != instance:
+            return  # not the instance that holds the role (a refused newcomer, or one already replaced)
+        self.hello.pop(role, None)
+        if self.swapping and self.swapping["role"] == role and self.swapping["phase"] == "retiring":
+            self._hand_over()
+            return
+        leaving = self.grant is not None and self.grant.final and role not in self.grant.due
+        if role in self.required and self.started and not self.finished and not leaving:
+            self.pauses += 1
+            self.missing_since = time.monotonic()
+            if role not in self.vanished:
+                self.vanished.add(role)
+                self._fault(role, "vanished")
+
+    def is_alive(self, role: str) -> bool:
+        """The instance holding `role` is present (before one holds it: any instance is)."""
+        present = self.alive_instances.get(role, set())
+        holder = self.instances.get(role)
+        return holder in present if holder is not None else bool(present)
 
     def missing(self) -> list[str]:
-        return [r for r in self.required if r not in self.alive or r not in self.hello]
+        return [r for r in self.required if not self.is_alive(r) or r not in self.hello]
 
     def _arm_watchdog(self) -> None:
         self.transport.loop.call_later(0.25, self._watchdog)
@@ -236,13 +250,13 @@ class Conductor:
                                          f"(phase: {self.swapping['phase']})"))
             return
         missing = self.missing()
-        if any(role in self.alive for role in missing):
+        if any(self.alive_instances.get(role) for role in missing):
             self._roll_call()
         if missing and self.missing_since is not None:
             if time.monotonic() - self.missing_since > self.missing_timeout_s:
                 tick = self.grant.tick if self.grant else None
                 what = "never showed up" if not self.started else "vanished and did not come back"
-                self._finish(SimulationError(missing[0], tick, self.keys.alive(missing[0]),
+                self._finish(SimulationError(missing[0], tick, self.keys.alive_of_role(missing[0]),
                                              f"required role {what} within {self.missing_timeout_s:g} s "
                                              f"(missing: {', '.join(missing)})"))
                 return
@@ -288,11 +302,22 @@ class Conductor:
                 return
             self.hello[role] = hello
             self.wakes_on[role] = hello.wakes_on
+            self.instances[role] = hello.extra.get("instance", "")
+            self._welcome(role, self.instances[role])
             self._swap_done()
+            return
+        instance = hello.extra.get("instance", "")
+        holder = self.instances.get(role)
+        if holder is not None and holder != instance and role in self.hello:
+            log.error("role %r: instance %s asked to join at %s but instance %s holds the role; it waits "
+                      "(use `simrob swap` to replace a role)", role, instance[:8], self.keys.prefix, holder[:8])
+            self._welcome(role, holder)
             return
         if role in self.vanished:
             self.vanished.discard(role)
             self._fault(role, "back", resumed_after=hello.extra.get("resumed_at", -1))
+        self.instances[role] = instance
+        self._welcome(role, instance)
         self.hello[role] = hello
         if role not in self.next_due or not self.started:
             self.next_due[role] = hello.next

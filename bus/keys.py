@@ -68,12 +68,16 @@ class RunKeys:
     def done_all(self) -> str:
         return f"{self.prefix}/clock/done/*"
 
-    def alive(self, role: str) -> str:
-        return f"{self.prefix}/alive/{role}"
+    def alive(self, role: str, instance: str) -> str:
+        """The liveliness token of one process serving `role` (several may, during a swap or a restart)."""
+        return f"{self.prefix}/alive/{role}/{instance}"
+
+    def alive_of_role(self, role: str) -> str:
+        return f"{self.prefix}/alive/{role}/*"
 
     @property
     def alive_all(self) -> str:
-        return f"{self.prefix}/alive/*"
+        return f"{self.prefix}/alive/*/*"
 
     def state(self, role: str) -> str:
         return f"{self.prefix}/state/{role}"

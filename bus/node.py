@@ -1,6 +1,7 @@
 """One role's runtime: keeps a replica of what the role reads, steps on grants, writes under its own prefix."""
 from __future__ import annotations
 
+import uuid
 from typing import Any
 
 import numpy as np
@@ -14,6 +15,7 @@ from bus.transport import Transport
 
 HISTORY = 2          # versions kept per key: the one a step may read and the one written in this tick
 FETCH_AFTER_S = 0.05  # wait this long for a missing version before asking its owner for it
+REFUSED_RETRY_S = 1.0  # a second instance of a role asks again this often whether it may take over
 
 
 def check_reads(role: str, reads: tuple[str, ...]) -> None:
@@ -98,6 +100,9 @@ class Node:
         self.finished = False
         self.announced = False
         self.last_checkpoint: bytes | None = None
+        self.instance = uuid.uuid4().hex  # tells this process from another claiming the same role
+        self.welcomed = False
+        self.refused: str | None = None
         self.steps = 0
 
     # -- start-up -------------------------------------------------------------------------------------------
@@ -113,6 +118,7 @@ class Node:
         t.serve(self.keys.bb_of_role(self.role), self._serve_own)
         t.subscribe(self.keys.ctl("roll_call"), lambda _k, _p: self._announce())
         t.subscribe(self.keys.ctl(f"retire/{self.role}"), self._on_retire)
+        t.subscribe(self.keys.ctl(f"welcome/{self.role}"), self._on_welcome)
         if self.takeover is not None:
             t.subscribe(self.keys.ctl(f"takeover/{self.role}"), self._on_takeover)
             self._ask_to_swap()
@@ -135,7 +141,7 @@ class Node:
             return
         if self.takeover is None or nonce != self.takeover["nonce"]:
             self.finished = True
-            self.transport.withdraw_alive(self.keys.alive(self.role))
+            self.transport.withdraw_alive(self.keys.alive(self.role, self.instance))
 
     def _on_takeover(self, _keyexpr: str, payload: bytes) -> None:
         try:
@@ -170,7 +176,7 @@ class Node:
         self.last_done = Done.decode(checkpoint["done"])
 
     def _hello(self) -> None:
-        self.transport.declare_alive(self.keys.alive(self.role))
+        self.transport.declare_alive(self.keys.alive(self.role, self.instance))
         self.announced = True
         self._announce()
 
@@ -184,7 +190,7 @@ class Node:
         if self.last_checkpoint is not None:  # a restarted conductor has lost the checkpoints it held
             self.transport.put(self.keys.state(self.role), self.last_checkpoint)
         first = self.participant.first_tick() if self.last_done is None else self.last_done.next
-        extra = {"resumed_at": -1 if self.last_done is None else self.last_done.tick}
+        extra = {"resumed_at": -1 if self.last_done is None else self.last_done.tick, "instance": self.instance}
         if self.takeover is not None:
             extra["nonce"] = self.takeover["nonce"]
         hello = Done(self.role, -1, {}, first, tuple(self.participant.wakes_on), impl=self.impl, extra=extra)
@@ -196,6 +202,28 @@ class Node:
                 for entry in sorted(self.own) for _seq, payload in sorted(self.own[entry].items())]
 
     # -- the clock ------------------------------------------------------------------------------------------------
+    def _on_welcome(self, _keyexpr: str, payload: bytes) -> None:
+        """The conductor accepted an instance of this role: this one may step, or another one has the role."""
+        try:
+            message = decode_value(bytes(payload))
+            instance, holder = message["instance"], message.get("holder", "")
+        except (CodecError, KeyError, TypeError):
+            self.replica.dropped += 1
+            return
+        if instance == self.instance:
+            self.welcomed, self.refused = True, None
+            if self.pending is not None:
+                self._try_step()
+        elif not self.welcomed:
+            if self.refused is None:  # ask again now and then: the holder may be a process that died
+                self.transport.loop.call_later(REFUSED_RETRY_S, self._retry_hello)
+            self.refused = holder or instance
+
+    def _retry_hello(self) -> None:
+        if self.refused is not None and not self.welcomed and not self.finished:
+            self._announce()
+            self.transport.loop.call_later(REFUSED_RETRY_S, self._retry_hello)
+
     def _on_grant(self, payload: bytes) -> None:
         try:
             grant = Grant.decode(bytes(payload))
@@ -206,6 +234,9 @@ class Node:
             self.finished = True
             return
         if self.finished or not self.announced or self.role not in grant.due:
+            return
+        if not self.welcomed:  # until the conductor has accepted this instance, keep the grant for later
+            self.pending = grant
             return
         if self.last_done is not None and grant.tick <= self.last_done.tick:
             if grant.tick == self.last_done.tick:  # our done may have been lost: say it again
@@ -223,7 +254,7 @@ class Node:
 
     def _try_step(self) -> None:
         grant = self.pending
-        if grant is None:
+        if grant is None or not self.welcomed:
             return
         missing = self._missing(grant)
         if missing:

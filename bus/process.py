@@ -17,6 +17,7 @@ from scenarios.model import Scenario
 
 
 TAKEOVER_TIMEOUT_S = 60.0
+DUPLICATE_GIVE_UP_S = 10.0  # a second instance of a role waits this long for the first to go, then leaves
 
 
 def own_password(credentials: Path | None, user: str) -> str | None:
@@ -58,11 +59,16 @@ def run_role(scenario: Scenario, role: str, endpoint: str, run_id: str, credenti
     `takeover` makes it a new instance that replaces the running one (see Node)."""
     transport = connect(endpoint, role, credentials)
     node = make_node(scenario, role, RunKeys(run_id), transport, impl=impl, takeover=takeover)
+    give_up = time.monotonic() + DUPLICATE_GIVE_UP_S
     node.start()
     if takeover is not None:
         transport.loop.call_later(TAKEOVER_TIMEOUT_S, lambda: None if node.announced else transport.loop.stop())
-    transport.loop.run(until=lambda: node.finished)
+    transport.loop.run(until=lambda: node.finished or (node.refused is not None and time.monotonic() > give_up))
     node.close()
+    if node.refused is not None and not node.welcomed:
+        raise SimulationError(role, None, RunKeys(run_id).alive_of_role(role),
+                              f"another instance ({node.refused[:8]}) already serves this role in the run at "
+                              f"{endpoint}; this one did not start. To replace a role, use `simrob swap {role}`")
     if takeover is not None and not node.announced:
         raise SimulationError(role, None, RunKeys(run_id).ctl(f"swap/{role}"),
                               f"no conductor handed the role over within {TAKEOVER_TIMEOUT_S:g} s; "

@@ -1,6 +1,7 @@
 """The recorder's place in the lockstep: persists each closed tick to its sinks before the run moves on."""
 from __future__ import annotations
 
+import uuid
 from typing import Protocol
 
 from bus.codec import CodecError, Envelope, decode_value
@@ -41,6 +42,7 @@ class RecordNode:
         self.announced = False
         self.events: list[tuple[str, int, dict]] = []
         self.last_checkpoint: bytes | None = None
+        self.instance = uuid.uuid4().hex
 
     def start(self) -> None:
         t = self.transport
@@ -70,7 +72,7 @@ class RecordNode:
         self._hello()
 
     def _hello(self) -> None:
-        self.transport.declare_alive(self.keys.alive(RECORDER))
+        self.transport.declare_alive(self.keys.alive(RECORDER, self.instance))
         self.announced = True
         self._announce()
 
@@ -80,7 +82,7 @@ class RecordNode:
         if self.last_checkpoint is not None:
             self.transport.put(self.keys.state(RECORDER), self.last_checkpoint)
         hello = Done(RECORDER, -1, {}, None, (), impl="recorder",
-                     extra={"resumed_at": self.persisted})
+                     extra={"resumed_at": self.persisted, "instance": self.instance})
         self.transport.put(self.keys.done(RECORDER), hello.encode())
 
     def _on_event(self, kind: str, payload: bytes) -> None:

@@ -99,3 +99,27 @@ def test_roles_started_before_the_conductor_are_found_by_its_roll_call(counters,
         stack.stop()
     assert summary.error is None
     assert summary.fingerprint == run_scenario(counters).fingerprint
+
+
+def test_a_second_instance_of_a_role_is_refused_and_the_run_does_not_fork(counters, tmp_path):
+    stack = LocalStack(counters.with_overrides(ticks=3000), tmp_path, "twice", record=False)
+    intruder = []
+
+    def on_tick(tick, _grant):
+        if tick == 50 and not intruder:
+            intruder.append(stack._spawn("alpha-again", ["node", "alpha", *stack.common(), "--connect",
+                                                         stack.endpoint, "--credentials", str(stack.secrets)]))
+            time.sleep(4.0)  # hold the clock while the intruder starts and says hello
+
+    try:
+        stack.start_router()
+        stack.start_roles()
+        summary = run_conductor(stack.scenario, stack.endpoint, stack.run_id, stack.secrets, False, 30.0,
+                                on_tick=on_tick)
+        code = intruder[0].wait(timeout=30)
+    finally:
+        stack.stop()
+    assert summary.fingerprint == run_scenario(stack.scenario).fingerprint
+    assert summary.steps["alpha"] == 3000
+    log = (tmp_path / "logs" / "alpha-again.log").read_text()
+    assert code == 1 and "already serves this role" in log and stack.endpoint in log
