@@ -27,7 +27,8 @@ x-simrob: &simrob
     SEED: ${SEED:-1}
     TICKS: ${TICKS:-}
     RUN_ID: ${RUN_ID:-}
-  # The shell adds the run's options to the arguments: the scenario, seed, ticks and run id.
+  # The shell adds the run's options to the arguments (scenario, seed, ticks, run id; --out for the
+  # recorder). With LINGER set (roles, recorder), a clean exit is followed by a wait for compose's stop.
   entrypoint:
     - sh
     - -c
