@@ -64,6 +64,32 @@ def test_compose_file_has_one_service_per_role_each_with_only_its_own_secret():
         assert all(v.get("read_only") for v in service["volumes"] if v["target"].startswith("/run/secrets"))
 
 
+def _make_secrets(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(REPO / "docker" / "make_secrets.py"), *args], capture_output=True,
+                          text=True, cwd=REPO, timeout=120)
+
+
+def test_make_secrets_gives_every_user_a_file_and_keeps_passwords_when_run_again(tmp_path):
+    out = tmp_path / "secrets"
+    assert _make_secrets("--scenario", "trinity", "--out", str(out)).returncode == 0
+    dictionary = dict(line.split(":") for line in (out / "credentials.txt").read_text().splitlines())
+    assert set(dictionary) == {*load_scenario("trinity").role_names, "conductor", "operator", "recorder", "router"}
+    assert all((out / user).read_text().strip() == password for user, password in dictionary.items())
+    assert len(set(dictionary.values())) == len(dictionary)
+    assert out.stat().st_mode & 0o777 == 0o700
+    assert _make_secrets("--scenario", "counters", "--out", str(out)).returncode == 0
+    again = dict(line.split(":") for line in (out / "credentials.txt").read_text().splitlines())
+    assert {user: again[user] for user in dictionary} == dictionary
+    assert {"alpha", "beta", "gamma", "delta"} <= set(again)
+
+
+def test_make_secrets_names_an_unknown_scenario(tmp_path):
+    made = _make_secrets("--scenario", "no_such_scenario", "--out", str(tmp_path / "s"))
+    assert made.returncode == 2
+    assert "no_such_scenario" in made.stderr
+    assert not (tmp_path / "s").exists()
+
+
 @pytest.fixture(scope="module")
 def image() -> str:
     problem = _problem()
@@ -130,8 +156,7 @@ def compose_run(image, tmp_path_factory) -> dict:
     with world's secret forges vital's command and a container with no secret tries to connect."""
     base = tmp_path_factory.mktemp("compose")
     secrets, runs = base / "secrets", base / "runs"
-    made = subprocess.run([sys.executable, str(REPO / "docker" / "make_secrets.py"), "--scenario", SCENARIO,
-                           "--out", str(secrets)], capture_output=True, text=True, cwd=REPO, timeout=120)
+    made = _make_secrets("--scenario", SCENARIO, "--out", str(secrets))
     assert made.returncode == 0, made.stderr
     runs.mkdir()
     runs.chmod(0o777)  # the recorder's user (uid 1000) is not the test's
