@@ -75,6 +75,7 @@ def cmd_run(args) -> int:
     report.update({"scenario": scenario.name, "seed": scenario.seed})
     if record:
         report["recording"] = str(run_dir / "run.mcap")
+        _add_wall_facts(run_dir, report)
         if not args.no_rrd:
             from recorder.rerun_view import rrd_from_recording
             report["rrd"] = str(rrd_from_recording(run_dir))
@@ -90,6 +91,17 @@ def cmd_run(args) -> int:
             print(f"  recording    {report['recording']}" + (f"   view: simrob view {run_dir}" if "rrd" in report else ""))
         print(f"  fingerprint  {result.fingerprint}")
     return EXIT_OK
+
+
+def _add_wall_facts(run_dir: Path, report: dict) -> None:
+    """The run's wall-clock facts go to the run.json sidecar, never into the MCAP."""
+    sidecar = run_dir / "run.json"
+    try:
+        facts = json.loads(sidecar.read_text())
+    except (OSError, ValueError):
+        facts = {}
+    facts["run"] = {k: report[k] for k in ("wall_s", "real_time_factor", "transport", "ticks", "fingerprint")}
+    sidecar.write_text(json.dumps(facts, indent=1))
 
 
 def cmd_check(args) -> int:
