@@ -61,7 +61,7 @@ def access_control(keys: RunKeys, roles: list[str]) -> dict:
     ]
     subjects = [{"id": "all"}]
     policies = [{"rules": ["egress-all", "read-all"], "subjects": ["all"]}]
-    owned = {role: [keys.bb_of_role(role), keys.state(role), keys.done(role), keys.alive_of_role(role),
+    owned = {role: [keys.bb_of_role(role), keys.done(role), keys.alive_of_role(role),
                     keys.ctl(f"swap/{role}")]
              for role in sorted(set(roles) | {RECORDER})}
     owned[CONDUCTOR] = [keys.grant, f"{p}/ctl/**", f"{p}/state/**"]

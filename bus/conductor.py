@@ -119,7 +119,6 @@ class Conductor:
             return
         t = self.transport
         t.subscribe(self.keys.done_all, self._on_done)
-        t.subscribe(self.keys.state_all, self._on_checkpoint)
         t.serve(f"{self.keys.prefix}/state/**", self._serve_checkpoints)
         t.watch_alive(self.keys.alive_all, self._on_alive)
         t.subscribe(self.keys.ctl("swap/*"), self._on_swap_request)
@@ -143,9 +142,8 @@ class Conductor:
         """Ask every role present to say hello again (they may have started before this conductor)."""
         self.transport.put(self.keys.ctl("roll_call"), b"")
 
-    def _on_checkpoint(self, keyexpr: str, payload: bytes) -> None:
-        """Keep each role's latest checkpoint as it came, after checking its header (owner, seq)."""
-        role = self.keys.last_segment(keyexpr)
+    def _keep_checkpoint(self, role: str, payload: bytes) -> None:
+        """Keep a role's latest checkpoint (it came in its done) as it is, after checking its header."""
         try:
             _tick, owner, _seq = peek_envelope(bytes(payload))
         except CodecError:
@@ -283,6 +281,8 @@ class Conductor:
         if done.role != role:
             self.dropped += 1
             return
+        if done.checkpoint:
+            self._keep_checkpoint(role, done.checkpoint)
         if done.is_hello:
             self._on_hello(done)
             return

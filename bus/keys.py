@@ -80,11 +80,8 @@ class RunKeys:
         return f"{self.prefix}/alive/*/*"
 
     def state(self, role: str) -> str:
+        """Where a role's latest checkpoint is served (by the conductor; it arrives inside the role's done)."""
         return f"{self.prefix}/state/{role}"
-
-    @property
-    def state_all(self) -> str:
-        return f"{self.prefix}/state/*"
 
     def ctl(self, name: str) -> str:
         return f"{self.prefix}/ctl/{name}"

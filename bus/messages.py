@@ -79,6 +79,7 @@ class Done:
     forged: int = 0
     impl: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    checkpoint: bytes = b""  # the role's checkpoint after this step (an envelope), served at P/state/<role>
 
     @property
     def is_hello(self) -> bool:
@@ -88,7 +89,8 @@ class Done:
         return encode_value({"role": self.role, "tick": self.tick,
                              "writes": {k: [s, d] for k, (s, d) in self.writes.items()},
                              "next": self.next, "wakes_on": list(self.wakes_on), "dropped": self.dropped,
-                             "forged": self.forged, "impl": self.impl, "extra": self.extra})
+                             "forged": self.forged, "impl": self.impl, "extra": self.extra,
+                             "checkpoint": self.checkpoint})
 
     @staticmethod
     def decode(data: bytes) -> "Done":
@@ -104,9 +106,9 @@ class Done:
                     or not isinstance(pair[1], bytes)):
                 raise CodecError(f"write {key!r} must be [seq, digest]")
             writes[key] = (pair[0], pair[1])
-        extra = obj.get("extra")
-        if not isinstance(extra, dict):
-            raise CodecError("field 'extra' must be a map")
+        extra, checkpoint = obj.get("extra"), obj.get("checkpoint")
+        if not isinstance(extra, dict) or not isinstance(checkpoint, bytes):
+            raise CodecError("fields 'extra' (a map) and 'checkpoint' (bytes) are required")
         return Done(obj["role"], _int(obj, "tick", -1), writes, _int(obj, "next", 0, optional=True),
                     tuple(_str_list(obj, "wakes_on")), _int(obj, "dropped", 0), _int(obj, "forged", 0),
-                    obj["impl"], extra)
+                    obj["impl"], extra, checkpoint)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import uuid
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -99,7 +100,6 @@ class Node:
         self.fetching = False
         self.finished = False
         self.announced = False
-        self.last_checkpoint: bytes | None = None
         self.instance = uuid.uuid4().hex  # tells this process from another claiming the same role
         self.welcomed = False
         self.refused: str | None = None
@@ -187,8 +187,8 @@ class Node:
             if self.takeover is not None:  # a conductor that started after our request: ask again
                 self._ask_to_swap()
             return
-        if self.last_checkpoint is not None:  # a restarted conductor has lost the checkpoints it held
-            self.transport.put(self.keys.state(self.role), self.last_checkpoint)
+        if self.last_done is not None and self.last_done.checkpoint:  # a restarted conductor lost the
+            self.transport.put(self.keys.done(self.role), self.last_done.encode())  # checkpoint it held
         first = self.participant.first_tick() if self.last_done is None else self.last_done.next
         extra = {"resumed_at": -1 if self.last_done is None else self.last_done.tick, "instance": self.instance}
         if self.takeover is not None:
@@ -310,21 +310,20 @@ class Node:
             raise SimulationError(self.role, tick, None, f"next_tick returned {wanted}, which is not after {tick}")
         done = Done(self.role, tick, writes, wanted, tuple(self.participant.wakes_on),
                     self.replica.dropped, self.replica.forged, self.impl)
+        if self.checkpoints:
+            done = replace(done, checkpoint=self._checkpoint(done))
         self.last_done = done
         self.steps += 1
-        if self.checkpoints:
-            self._checkpoint(done)
         self.transport.put(self.keys.done(self.role), done.encode())
 
-    def _checkpoint(self, done: Done) -> None:
+    def _checkpoint(self, done: Done) -> bytes:
+        """Everything needed to redo the next tick after a crash, as an envelope (it travels in `done`)."""
         rng = self.ctx.rng.state()
         rng["ring"] = np.asarray(rng["ring"], dtype=np.uint32)  # one array instead of 250 msgpack ints
         checkpoint = {"tick": done.tick, "impl": self.impl, "state": self.participant.state(), "rng": rng,
                       "seqs": self.seqs, "done": done.encode(),
                       "own": {e: [[s, b] for s, b in sorted(h.items())] for e, h in sorted(self.own.items())}}
-        seq = done.tick + 1
-        self.last_checkpoint = Envelope(done.tick, self.role, seq, checkpoint).encode()
-        self.transport.put(self.keys.state(self.role), self.last_checkpoint)
+        return Envelope(done.tick, self.role, done.tick + 1, checkpoint).encode()
 
     def close(self) -> None:
         self.transport.close()

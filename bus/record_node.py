@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import uuid
+from dataclasses import replace
 from typing import Protocol
 
 from bus.codec import CodecError, Envelope, decode_value
@@ -41,7 +42,6 @@ class RecordNode:
         self.summary: dict = {}
         self.announced = False
         self.events: list[tuple[str, int, dict]] = []
-        self.last_checkpoint: bytes | None = None
         self.instance = uuid.uuid4().hex
 
     def start(self) -> None:
@@ -79,8 +79,8 @@ class RecordNode:
     def _announce(self) -> None:
         if not self.announced:
             return
-        if self.last_checkpoint is not None:
-            self.transport.put(self.keys.state(RECORDER), self.last_checkpoint)
+        if self.last_done is not None and self.last_done.checkpoint:
+            self.transport.put(self.keys.done(RECORDER), self.last_done.encode())
         hello = Done(RECORDER, -1, {}, None, (), impl="recorder",
                      extra={"resumed_at": self.persisted, "instance": self.instance})
         self.transport.put(self.keys.done(RECORDER), hello.encode())
@@ -155,12 +155,11 @@ class RecordNode:
         if not self.lockstep:
             return
         done = Done(RECORDER, grant.tick, {}, None, (), self.replica.dropped, self.replica.forged, "recorder")
-        self.last_done = done
         if self.checkpoints:
             state = {"persisted": self.persisted, "done": done.encode(),
                      "grants": [[t, g] for t, g in sorted(self.grants.items())]}
-            self.last_checkpoint = Envelope(grant.tick, RECORDER, grant.tick + 1, state).encode()
-            self.transport.put(self.keys.state(RECORDER), self.last_checkpoint)
+            done = replace(done, checkpoint=Envelope(grant.tick, RECORDER, grant.tick + 1, state).encode())
+        self.last_done = done
         self.transport.put(self.keys.done(RECORDER), done.encode())
 
     def _fetch(self, grant: Grant) -> None:

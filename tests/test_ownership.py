@@ -125,7 +125,8 @@ def test_fuzzing_every_key_in_process_changes_nothing_and_is_all_counted(counter
     assert fuzzed.fingerprint == expected.fingerprint
     # Every garbage sample on a key is counted by each of its subscribers: readers of alpha/count
     # (beta, delta), beta/count (alpha, delta, gamma), gamma/seen (alpha), director/events (delta),
-    # the grant (all five nodes), done/alpha and state/beta (the conductor).
-    per_tick_subscribers = 3 * (2 + 3 + 1 + 1 + 5 + 1 + 1)
+    # the grant (all five nodes), done/alpha (the conductor); state/beta has no subscriber (checkpoints
+    # travel inside done messages), so nothing reads those.
+    per_tick_subscribers = 3 * (2 + 3 + 1 + 1 + 5 + 1 + 0)
     assert fuzzed.dropped + fuzzed.forged == per_tick_subscribers * fuzzed.ticks
     assert expected.dropped == expected.forged == 0
