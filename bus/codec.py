@@ -85,6 +85,15 @@ def decode_value(data: bytes) -> Any:
         raise CodecError(f"not valid msgpack: {exc}") from exc
 
 
+def _check_header(tick: Any, owner: Any, seq: Any) -> None:
+    if not (isinstance(tick, int) and not isinstance(tick, bool) and tick >= 0):
+        raise CodecError("envelope field tick must be a non-negative integer")
+    if not (isinstance(seq, int) and not isinstance(seq, bool) and seq >= 1):
+        raise CodecError("envelope field seq must be a positive integer")
+    if not isinstance(owner, str):
+        raise CodecError("envelope field owner must be a string")
+
+
 @dataclass(frozen=True)
 class Envelope:
     """One blackboard write: the tick it was made in, the writing role, its per-key sequence number."""
@@ -103,14 +112,8 @@ class Envelope:
         obj = decode_value(data)
         if not isinstance(obj, dict) or set(obj) != {"tick", "owner", "seq", "v"}:
             raise CodecError("an envelope is a map with exactly the fields tick, owner, seq, v")
-        tick, owner, seq = obj["tick"], obj["owner"], obj["seq"]
-        if not (isinstance(tick, int) and not isinstance(tick, bool) and tick >= 0):
-            raise CodecError("envelope field tick must be a non-negative integer")
-        if not (isinstance(seq, int) and not isinstance(seq, bool) and seq >= 1):
-            raise CodecError("envelope field seq must be a positive integer")
-        if not isinstance(owner, str):
-            raise CodecError("envelope field owner must be a string")
-        return Envelope(tick, owner, seq, obj["v"])
+        _check_header(obj["tick"], obj["owner"], obj["seq"])
+        return Envelope(obj["tick"], obj["owner"], obj["seq"], obj["v"])
 
 
 def peek_envelope(data: bytes) -> tuple[int, str, int]:
@@ -138,14 +141,8 @@ def peek_envelope(data: bytes) -> tuple[int, str, int]:
         raise
     except Exception as exc:  # noqa: BLE001 - msgpack raises many types on garbage
         raise CodecError(f"not valid msgpack: {exc}") from exc
-    tick, owner, seq = fields["tick"], fields["owner"], fields["seq"]
-    if not (isinstance(tick, int) and not isinstance(tick, bool) and tick >= 0):
-        raise CodecError("envelope field tick must be a non-negative integer")
-    if not (isinstance(seq, int) and not isinstance(seq, bool) and seq >= 1):
-        raise CodecError("envelope field seq must be a positive integer")
-    if not isinstance(owner, str):
-        raise CodecError("envelope field owner must be a string")
-    return tick, owner, seq
+    _check_header(fields["tick"], fields["owner"], fields["seq"])
+    return fields["tick"], fields["owner"], fields["seq"]
 
 
 def digest(data: bytes) -> bytes:

@@ -82,6 +82,35 @@ class Replica:
         return self.raw[key][seq]
 
 
+class Fetcher:
+    """Asks the owners for versions a grant names that have not arrived (after a restart, or a sample lost
+    while a link was down). `missing()` lists them for the grant in hand; `retry()` is called on replies."""
+
+    def __init__(self, keys: RunKeys, transport: Transport, replica: Replica, missing, retry):
+        self.keys, self.transport, self.replica = keys, transport, replica
+        self.missing, self.retry = missing, retry
+        self.armed = False
+
+    def schedule(self) -> None:
+        if not self.armed:
+            self.armed = True
+            self.transport.loop.call_later(FETCH_AFTER_S, self._fetch)
+
+    def _fetch(self) -> None:
+        self.armed = False
+        keys = self.missing()
+        for key in keys:
+            self.transport.query(self.keys.bb(key), self._on_fetched)
+        if keys:
+            self.armed = True
+            self.transport.loop.call_later(FETCH_AFTER_S * 4, self._fetch)
+
+    def _on_fetched(self, replies: list[tuple[str, bytes]]) -> None:
+        for keyexpr, payload in replies:
+            self.replica.accept(keyexpr, payload)
+        self.retry()
+
+
 class Node:
     """Runs one Participant for one role over any Transport (DESIGN §4 step 2, §5, §8 crash recovery)."""
 
@@ -97,7 +126,8 @@ class Node:
         self.own: dict[str, dict[int, bytes]] = {}
         self.pending: Grant | None = None
         self.last_done: Done | None = None
-        self.fetching = False
+        self.fetcher = Fetcher(keys, transport, self.replica,
+                               lambda: self._missing(self.pending) if self.pending else [], self._try_step)
         self.finished = False
         self.announced = False
         self.instance = uuid.uuid4().hex  # tells this process from another claiming the same role
@@ -256,30 +286,11 @@ class Node:
         grant = self.pending
         if grant is None or not self.welcomed:
             return
-        missing = self._missing(grant)
-        if missing:
-            if not self.fetching:
-                self.fetching = True
-                self.transport.loop.call_later(FETCH_AFTER_S, lambda: self._fetch(grant))
+        if self._missing(grant):
+            self.fetcher.schedule()
             return
         self.pending = None
         self._step(grant)
-
-    def _fetch(self, grant: Grant) -> None:
-        """Versions still missing after a while (e.g. after a restart): ask their owners."""
-        self.fetching = False
-        if self.pending is not grant:
-            return
-        for key in self._missing(grant):
-            self.transport.query(self.keys.bb(key), self._on_fetched)
-        self.fetching = True
-        self.transport.loop.call_later(FETCH_AFTER_S * 4, lambda: self._fetch(grant))
-
-    def _on_fetched(self, replies: list[tuple[str, bytes]]) -> None:
-        for keyexpr, payload in replies:
-            self.replica.accept(keyexpr, payload)
-        if self.pending is not None:
-            self._try_step()
 
     def _snapshot(self, grant: Grant) -> Snapshot:
         entries = {k: self.replica.entry(k, grant.latest[k]) for k in self.reads if k in grant.latest}

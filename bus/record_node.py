@@ -9,7 +9,7 @@ from bus.codec import CodecError, Envelope, decode_value
 from bus.conductor import RECORDER
 from bus.keys import RunKeys
 from bus.messages import Done, Grant
-from bus.node import FETCH_AFTER_S, Replica
+from bus.node import Fetcher, Replica
 from bus.transport import Transport
 
 
@@ -38,7 +38,8 @@ class RecordNode:
         self.persisted = -1
         self.last_done: Done | None = None
         self.finished = False
-        self.fetching = False
+        self.fetcher = Fetcher(keys, transport, self.replica,
+                               lambda: self._missing(self.pending) if self.pending else [], self._try_persist)
         self.summary: dict = {}
         self.announced = False
         self.events: list[tuple[str, int, dict]] = []
@@ -135,11 +136,10 @@ class RecordNode:
 
     def _try_persist(self) -> None:
         grant = self.pending
-        missing = self._missing(grant)
-        if missing:
-            if not self.fetching:
-                self.fetching = True
-                self.transport.loop.call_later(FETCH_AFTER_S, lambda: self._fetch(grant))
+        if grant is None:
+            return
+        if self._missing(grant):
+            self.fetcher.schedule()
             return
         self.pending = None
         writes = [(k, self.replica.payload(k, grant.manifest[k])) for k in sorted(grant.manifest)]
@@ -161,21 +161,6 @@ class RecordNode:
             done = replace(done, checkpoint=Envelope(grant.tick, RECORDER, grant.tick + 1, state).encode())
         self.last_done = done
         self.transport.put(self.keys.done(RECORDER), done.encode())
-
-    def _fetch(self, grant: Grant) -> None:
-        self.fetching = False
-        if self.pending is not grant:
-            return
-        for key in self._missing(grant):
-            self.transport.query(self.keys.bb(key), self._on_fetched)
-        self.fetching = True
-        self.transport.loop.call_later(FETCH_AFTER_S * 4, lambda: self._fetch(grant))
-
-    def _on_fetched(self, replies: list[tuple[str, bytes]]) -> None:
-        for keyexpr, payload in replies:
-            self.replica.accept(keyexpr, payload)
-        if self.pending is not None:
-            self._try_persist()
 
     def close(self) -> None:
         """Close every sink with the run's deterministic summary (fingerprint, last tick) and leave."""
