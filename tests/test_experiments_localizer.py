@@ -58,3 +58,9 @@ def test_short_figure_run_writes_a_png(tmp_path, capsys):
     assert out[0]["metrics"]["cycles"] == 29
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert png.with_suffix(".rrd").stat().st_size > 0
+
+
+def test_job_events_bring_the_director():
+    sc = build({"scenario": "trinity", "seed": 1, "impl": "thesis", "params": {},
+                "events": [(5, "teleport_robot", {"pose": [1.6, 0.6, 0.0]})]})
+    assert "director" in sc.role_names and sc.events[0].tick == 5

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from bus.inproc import run_scenario
-from scenarios.loader import load_scenario
+from scenarios.loader import DIRECTOR_IMPL, load_scenario
 from scenarios.model import Event, RoleSpec
 
 IMPLS = {"thesis": "localizer.participant:Localizer", "amcl": "localizer.participant:AmclLocalizer"}
@@ -27,6 +27,8 @@ def build(job: dict) -> Any:
     spec = RoleSpec("localizer", IMPLS[job["impl"]], MappingProxyType(params))
     roles = tuple(r for r in sc.roles if r.name != "localizer") + (spec,)
     extra = tuple(Event(t, a, MappingProxyType(f)) for t, a, f in job.get("events", ()))
+    if extra and "director" not in sc.role_names:           # what the loader does for [[events]]
+        roles += (RoleSpec("director", DIRECTOR_IMPL),)
     sc = replace(sc, roles=roles, events=tuple(sorted(sc.events + extra, key=lambda e: e.tick)))
     Localizer.check(sc, spec)
     return sc
