@@ -161,11 +161,17 @@ class AMCL:
         return Update(pose, probability, spread, grouped, p_random > 0, empty, np.zeros(0), np.zeros((0, 2)))
 
     def estimate(self) -> tuple[np.ndarray, float, float]:
-        """Weighted mean of the particles within 2 group radii of the heaviest one (θ by the circular mean),
-        the weighted mean distance of all particles to it, and the weight share within one group radius."""
+        """Weighted mean of the particles within 2 group radii of the heaviest particle of the heaviest
+        position bin (2 group radii square; θ by the circular mean), the weighted mean distance of all
+        particles to it, and the weight share within one group radius."""
         p, radius = self.particles, self.c.group_radius_m
         w = p[:, 3]
-        best = int(np.argmax(w))
+        cell = 2.0 * radius
+        keys = np.floor(p[:, 0] / cell).astype(np.int64) * 1_000_003 + np.floor(p[:, 1] / cell).astype(np.int64)
+        _, inverse = np.unique(keys, return_inverse=True)
+        mass = np.bincount(inverse, weights=w)
+        in_top = inverse == int(np.argmax(mass))
+        best = int(np.argmax(np.where(in_top, w, -1.0)))
         d = np.sqrt((p[:, 0] - p[best, 0]) ** 2 + (p[:, 1] - p[best, 1]) ** 2)
         near = d <= 2 * radius
         wn = w * near
