@@ -68,7 +68,7 @@ class LocalizerConfig:
     kld_bin_rad: float = math.radians(10.0)
     alpha_slow: float = 0.001
     alpha_fast: float = 0.1
-    likelihood: str = "field"
+    likelihood: str = "beam"              # measured better than "field" on the Trinity tour
 
     def mcl_params(self) -> MCLParams:
         return MCLParams(self.particles, self.relocalize_below, self.relocalize_fraction, self.distance_filter,
@@ -87,7 +87,7 @@ class LocalizerConfig:
 _FRACTIONS = {"init_probability", "relocalize_below", "relocalize_fraction", "filter_above", "localized_probability",
               "localized_grouped", "group_similarity", "z_hit", "z_rand", "kld_err", "alpha_slow", "alpha_fast",
               "noise_distance", "noise_turn", "filter_margin_frac"}
-_CHOICES = {"init": INITS, "model": MODELS, "likelihood": ("field", "beam")}
+_CHOICES = {"init": INITS, "model": MODELS, "likelihood": ("beam", "field")}
 
 
 def parse_config(file: str, params: Mapping[str, Any], impl: str = "thesis") -> LocalizerConfig:

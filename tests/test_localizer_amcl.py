@@ -5,6 +5,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_localizer_filter import LAYOUT, MODEL, PLAN, WAYPOINTS  # noqa: E402
@@ -28,9 +29,10 @@ def test_kld_count_grows_with_bins():
     assert n[0] == 1 and np.all(np.diff(n) > 0) and 200 < n[2] < 230   # 9/0.1 (1 - 2/81 + sqrt(2/81) 2.33)^3 = 217
 
 
-def test_tracks_and_shrinks_the_particle_set():
+@pytest.mark.parametrize("likelihood", ["beam", "field"])
+def test_tracks_and_shrinks_the_particle_set(likelihood):
     robot = SyntheticRobot(PLAN.segments_m, LAYOUT, WAYPOINTS, [1.15, 0.2, math.pi / 2], seed=5)
-    f = make(2000, 6)
+    f = make(2000, 6, likelihood=likelihood)
     f.init_known(1.15, 0.2, math.pi / 2, 0.02, math.radians(2))
     errors, sizes = [], []
     for _ in range(400):
