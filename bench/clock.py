@@ -73,7 +73,8 @@ def _bare_client(endpoint: str, index: int) -> None:
     import zenoh
     from bus.acl import client_config
     session = zenoh.open(zenoh.Config.from_json5(client_config([endpoint], None, None)))
-    done = session.declare_publisher(f"bare/done/{index}", express=True)
+    done = session.declare_publisher(f"bare/done/{index}", express=True,
+                                      congestion_control=zenoh.CongestionControl.BLOCK)
     grants: queue.SimpleQueue[bytes] = queue.SimpleQueue()
     session.declare_subscriber("bare/grant", lambda sample: grants.put(sample.payload.to_bytes()))
     session.liveliness().declare_token(f"bare/alive/{index}")
@@ -105,18 +106,36 @@ def bare_barrier(ticks: int) -> float:
             all_alive.set()
 
     session.liveliness().declare_subscriber("bare/alive/*", on_alive, history=True)
-    dones: queue.SimpleQueue[bytes] = queue.SimpleQueue()
-    session.declare_subscriber("bare/done/*", lambda sample: dones.put(sample.payload.to_bytes()))
-    grant = session.declare_publisher("bare/grant", express=True)
+    dones: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+    session.declare_subscriber("bare/done/*", lambda sample: dones.put((str(sample.key_expr),
+                                                                         sample.payload.to_bytes())))
+    grant = session.declare_publisher("bare/grant", express=True, congestion_control=zenoh.CongestionControl.BLOCK)
     all_alive.wait(30)
-    time.sleep(0.3)
+    warm_up = b"warm-up"
+    answered: set[str] = set()
+    while len(answered) < ROLES:  # until every client's subscription has reached the router
+        grant.put(warm_up)
+        deadline = time.monotonic() + 0.5
+        while len(answered) < ROLES and time.monotonic() < deadline:
+            try:
+                key, payload = dones.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            if payload == warm_up:
+                answered.add(key)
+    time.sleep(0.2)
+    while not dones.empty():
+        dones.get()
     started = time.perf_counter()
     for tick in range(ticks):
         if tick == 1:
             started = time.perf_counter()
-        grant.put(tick.to_bytes(8, "little"))
-        for _ in range(ROLES):
-            dones.get(timeout=10)
+        payload = tick.to_bytes(8, "little")
+        grant.put(payload)
+        count = 0
+        while count < ROLES:
+            if dones.get(timeout=10)[1] == payload:
+                count += 1
     elapsed = time.perf_counter() - started
     grant.put(b"stop")
     for client in clients:

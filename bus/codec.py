@@ -45,6 +45,8 @@ def _canonical(value: Any, path: str = "v") -> Any:
         for k in value:
             if not isinstance(k, str):
                 raise CodecError(f"{path}: map key {k!r} is not a string; only string keys are canonical")
+        if all(type(item) in _PLAIN for item in value.values()):  # fast path: only the order to fix
+            return {k: value[k] for k in sorted(value)}
         return {k: _canonical(value[k], f"{path}.{k}") for k in sorted(value)}
     raise CodecError(f"{path}: a {type(value).__name__} cannot travel on the blackboard; "
                      "use numbers, strings, bytes, lists, str-keyed dicts or numpy arrays")
