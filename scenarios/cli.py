@@ -76,6 +76,10 @@ def cmd_run(args) -> int:
     if record:
         report["recording"] = str(run_dir / "run.mcap")
         _add_wall_facts(run_dir, report)
+        from scenarios.metrics import localization_metrics
+        metrics = localization_metrics(run_dir)
+        if metrics is not None:
+            report["localization"] = vars(metrics)
         if not args.no_rrd:
             from recorder.rerun_view import rrd_from_recording
             report["rrd"] = str(rrd_from_recording(run_dir))
@@ -87,6 +91,14 @@ def cmd_run(args) -> int:
         print(f"  ticks        {result.ticks}   sim {result.sim_s:.2f} s   wall {result.wall_s:.2f} s   "
               f"real-time factor {rtf:.1f}x")
         print(f"  dropped      {result.dropped}   forged {result.forged}   pauses {result.summary.pauses}")
+        if "localization" in report:
+            m = report["localization"]
+            when = f"localized at tick {m['first_localized_tick']}" if m["first_localized_tick"] is not None \
+                else "never localized"
+            after = (f", mean error after that {100 * m['mean_error_after_localized_m']:.1f} cm"
+                     if m["mean_error_after_localized_m"] is not None else "")
+            print(f"  localizer    {when}{after}, final error {100 * m['final_error_m']:.1f} cm, "
+                  f"collisions {m['collisions']}")
         if record:
             print(f"  recording    {report['recording']}" + (f"   view: simrob view {run_dir}" if "rrd" in report else ""))
         print(f"  fingerprint  {result.fingerprint}")
