@@ -107,6 +107,11 @@ services:
     command: vital
     volumes: [{type: bind, source: "${SECRETS_DIR:-./secrets}/vital", target: /run/secrets/credentials, read_only: true}]
 
+  localizer:
+    <<: *role
+    command: localizer
+    volumes: [{type: bind, source: "${SECRETS_DIR:-./secrets}/localizer", target: /run/secrets/credentials, read_only: true}]
+
 networks:
   control:
   roles:
