@@ -52,10 +52,12 @@ COMPOSE_ENV := SCENARIO=$(SCENARIO) SEED=$(SEED) UID=$$(id -u) GID=$$(id -g)
 secrets: setup
 	$(PY) docker/make_secrets.py --scenario $(SCENARIO) --out secrets
 
+# Role services the scenario has no role for are scaled to 0 (docker/compose_scale.py).
 compose-up: secrets image
-	mkdir -p runs/$(SCENARIO)-s$(SEED)
-	rm -f runs/$(SCENARIO)-s$(SEED)/run*.mcap runs/$(SCENARIO)-s$(SEED)/run.json
-	$(COMPOSE_ENV) $(COMPOSE) up --abort-on-container-exit --exit-code-from conductor
+	scale="$$($(PY) docker/compose_scale.py --scenario $(SCENARIO))" \
+	  && mkdir -p runs/$(SCENARIO)-s$(SEED) \
+	  && rm -f runs/$(SCENARIO)-s$(SEED)/run*.mcap runs/$(SCENARIO)-s$(SEED)/run.json \
+	  && $(COMPOSE_ENV) $(COMPOSE) up $$scale --abort-on-container-exit --exit-code-from conductor
 
 compose-down:
 	$(COMPOSE_ENV) $(COMPOSE) down -v

@@ -90,6 +90,23 @@ def test_make_secrets_names_an_unknown_scenario(tmp_path):
     assert not (tmp_path / "s").exists()
 
 
+def _compose_scale(scenario: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(REPO / "docker" / "compose_scale.py"), "--scenario", scenario],
+                          capture_output=True, text=True, cwd=REPO, timeout=120)
+
+
+def test_compose_scale_leaves_out_the_services_a_scenario_has_no_role_for():
+    assert _compose_scale("trinity").stdout.split() == []
+    lacking = sorted({"world", "vital", "localizer"} - set(load_scenario("pipca").role_names))
+    assert _compose_scale("pipca").stdout.split() == [a for role in lacking for a in ("--scale", f"{role}=0")]
+
+
+def test_compose_scale_names_a_role_that_has_no_service():
+    result = _compose_scale("counters")
+    assert result.returncode == 2
+    assert "services.alpha" in result.stderr and "no service" in result.stderr
+
+
 @pytest.fixture(scope="module")
 def image() -> str:
     problem = _problem()
