@@ -76,10 +76,11 @@ def run_role(scenario: Scenario, role: str, endpoint: str, run_id: str, credenti
     return node.steps
 
 
-def run_recorder(endpoint: str, run_id: str, credentials: Path | None, sinks: list[TickSink]) -> int:
-    """Run the recorder role until the final grant; returns the last tick persisted."""
+def run_recorder(endpoint: str, run_id: str, credentials: Path | None, open_sinks) -> int:
+    """Run the recorder role until the final grant; returns the last tick persisted.
+    `open_sinks(resumed)` opens the sinks: resumed is True when this recorder continues a run."""
     transport = connect(endpoint, RECORDER, credentials)
-    node = RecordNode(RunKeys(run_id), transport, sinks)
+    node = RecordNode(RunKeys(run_id), transport, [], open_sinks=open_sinks)
     node.start()
     transport.loop.run(until=lambda: node.finished)
     node.close()

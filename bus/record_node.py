@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import uuid
 from dataclasses import replace
-from typing import Protocol
+from typing import Callable, Protocol
 
 from bus.codec import CodecError, Envelope, decode_value
 from bus.conductor import RECORDER
@@ -27,10 +27,12 @@ class RecordNode:
     manifest, with the grant's fingerprint) and only then answers done, so no tick is ever missed."""
 
     def __init__(self, keys: RunKeys, transport: Transport, sinks: list[TickSink], checkpoints: bool = True,
-                 lockstep: bool = True):
+                 lockstep: bool = True, open_sinks: Callable[[bool], list[TickSink]] | None = None):
         """lockstep=False makes a tap: it follows every closed tick (e.g. for a viewer) but the run does
-        not wait for it, and it says nothing on the bus."""
-        self.keys, self.transport, self.sinks, self.checkpoints = keys, transport, sinks, checkpoints
+        not wait for it, and it says nothing on the bus. open_sinks(resumed) opens the sinks once it is
+        known whether this recorder continues a run (a checkpoint was found) or starts a new one."""
+        self.keys, self.transport, self.sinks, self.checkpoints = keys, transport, list(sinks), checkpoints
+        self.open_sinks = open_sinks
         self.lockstep = lockstep
         self.replica = Replica(keys, decode_values=False)
         self.grants: dict[int, bytes] = {}
@@ -72,7 +74,13 @@ class RecordNode:
                 self.last_done = Done.decode(state["done"])
         self._hello()
 
+    def _open(self) -> None:
+        if self.open_sinks is not None:
+            self.sinks += self.open_sinks(self.last_done is not None)
+            self.open_sinks = None
+
     def _hello(self) -> None:
+        self._open()
         self.transport.declare_alive(self.keys.alive(RECORDER, self.instance))
         self.announced = True
         self._announce()

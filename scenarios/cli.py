@@ -155,9 +155,15 @@ def cmd_node(args) -> int:
         from recorder.writer import RunWriter
         out = Path(args.out)
         roles = list(scenario.role_names)
-        writer = (RunWriter.resume(out, scenario, run_id, roles) if segment_paths(out)
-                  else RunWriter(out / "run.mcap", scenario, run_id, roles))
-        run_recorder(args.connect, run_id, credentials, [writer])
+
+        def open_writer(resumed: bool) -> list:
+            """Continue the recording after a crash of the recorder; a new run starts a new one."""
+            if resumed and segment_paths(out):
+                return [RunWriter.resume(out, scenario, run_id, roles)]
+            _clear_recording(out)
+            return [RunWriter(out / "run.mcap", scenario, run_id, roles)]
+
+        run_recorder(args.connect, run_id, credentials, open_writer)
         return EXIT_OK
     run_role(scenario, args.role, args.connect, run_id, credentials, impl=args.impl)
     return EXIT_OK
@@ -366,12 +372,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _terminated(*_args) -> None:
+    """SIGTERM (docker stop, a launcher): leave at once, through the same clean-up as Ctrl-C."""
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     import faulthandler
     import logging
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(name)s: %(message)s", stream=sys.stderr)
     faulthandler.register(signal.SIGUSR1)  # `kill -USR1 PID` prints where every thread of a process is
+    signal.signal(signal.SIGTERM, _terminated)
     try:
         return args.func(args)
     except ScenarioError as exc:
@@ -379,6 +391,9 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except (SimulationError, ConnectionError) as exc:
         print(f"simrob: run failed: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print("simrob: stopped", file=sys.stderr)
         return EXIT_FAILED
 
 
