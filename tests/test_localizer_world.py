@@ -61,9 +61,8 @@ def test_same_fingerprint_in_process_and_over_zenoh(tmp_path):
     for f in TRINITY.iterdir():
         shutil.copy(f, tmp_path / f.name)
     path = tmp_path / "scenario.toml"
-    path.write_text(path.read_text().replace("ticks = 2700", "ticks = 30") +
-                    '\n[roles.localizer]\nimpl = "localizer.participant:Localizer"\nparticles = 200\n'
-                    'wall_thickness_m = 0.02\n')
+    path.write_text(path.read_text().replace("ticks = 2700", "ticks = 30").replace("particles = 500",
+                                                                                  "particles = 200"))
     scenario = load_scenario(path)
     local = run_scenario(scenario)
     remote = run_zenoh(scenario, tmp_path / "run", "loc-zenoh", record=False)

@@ -269,8 +269,7 @@ def test_a_localizer_replays_against_a_recorded_sensor_stream(tmp_path):
     folder = tmp_path / "scenario"
     shutil.copytree(SCENARIOS_DIR / "trinity", folder)
     toml = folder / "scenario.toml"
-    toml.write_text(toml.read_text() + '\n[roles.localizer]\nimpl = "localizer.participant:Localizer"\n'
-                    'particles = 100\nwall_thickness_m = 0.02\n')
+    toml.write_text(toml.read_text().replace("particles = 500", "particles = 100"))  # trinity has a localizer
     scenario = load_scenario(toml).with_overrides(ticks=40)
     writer = RunWriter(tmp_path / "run" / "run.mcap", scenario, "trinity-localizer", list(scenario.role_names))
     result = bus_inproc.run_scenario(scenario, sinks=[writer], run_id="trinity-localizer")
