@@ -207,3 +207,60 @@ def test_forged_puts_from_another_host_never_arrive_and_every_reader_sees_every_
         assert seen["after_flood"] >= 20
         assert set(seen["honest"]) == set(ROLES)
     assert spread_run["summary"]["forged"] == 0
+
+
+def test_a_host_cut_off_for_5_s_pauses_and_the_run_ends_unchanged(hosts, host_run, tmp_path):
+    """alpha's link to the bridge goes down for 5 s in mid-run (every role and the recorder are there);
+    the run waits, goes on when the link is back, and ends with the in-process fingerprint, every tick
+    recorded."""
+    import time
+
+    from recorder.reader import RunReader
+
+    secrets, logs, out = tmp_path / "secrets", tmp_path / "logs", tmp_path / "runs" / RUN_ID
+    logs.mkdir()
+    made = subprocess.run([sys.executable, str(REPO / "docker" / "make_secrets.py"), "--scenario", SCENARIO,
+                           "--out", str(secrets)], capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert made.returncode == 0, made.stderr
+    run = ["--scenario", SCENARIO, "--seed", str(SEED), "--ticks", str(TICKS), "--run-id", RUN_ID]
+    processes = {}
+    alpha_link = f"v{HOSTS.index('alpha') + 1}"
+    try:
+        processes["router"] = hosts.popen("router", SIMROB, "router", *run, "--listen",
+                                          f"tcp/{ROUTER_ADDRESS}:{PORT}", "--credentials",
+                                          str(secrets / "credentials.txt"), log=logs / "router.log")
+        _wait_for_line(logs / "router.log", "listening", processes["router"], 30)
+        for role in ("recorder", *ROLES):
+            extra = ("--out", str(out)) if role == "recorder" else ()
+            processes[role] = hosts.popen("alpha", SIMROB, "node", role, *run, "--connect", ENDPOINT,
+                                          "--credentials", str(secrets / role), *extra, log=logs / f"{role}.log")
+        conductor = processes["conductor"] = hosts.popen(
+            "beta", SIMROB, "conductor", *run, "--connect", ENDPOINT, "--credentials", str(secrets / "conductor"),
+            log=logs / "conductor.log")
+        recording = out / "run.mcap"
+        deadline = time.monotonic() + 120
+        while not (recording.is_file() and recording.stat().st_size > 200_000) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert conductor.poll() is None, "the run ended before the link could be cut"
+        _ip("-n", hosts.ns("bridge"), "link", "set", alpha_link, "down")
+        time.sleep(0.5)
+        size_cut = recording.stat().st_size
+        time.sleep(4.5)
+        stalled = recording.stat().st_size == size_cut  # nothing can reach the recorder on alpha
+        _ip("-n", hosts.ns("bridge"), "link", "set", alpha_link, "up")
+        assert conductor.wait(timeout=RUN_TIMEOUT_S) == 0, (logs / "conductor.log").read_text()[-3000:]
+        summary = last_json((logs / "conductor.log").read_text())
+    finally:
+        _ip("-n", hosts.ns("bridge"), "link", "set", alpha_link, "up")
+        for process in processes.values():
+            if process.poll() is None:
+                process.terminate()
+                try:
+                    process.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+                    process.wait()
+    assert stalled, "the run went on while alpha was cut off"
+    assert summary["fingerprint"] == host_run[0]
+    reader = RunReader(out, quiet=True)
+    assert [record.tick for record in reader.ticks()] == list(range(TICKS))
