@@ -55,14 +55,21 @@ class InprocHub:
         self._alive: dict[str, int] = {}
         self._alive_watchers: list[tuple[str, AliveCallback]] = []
         self._servers: list[tuple[str, QueryHandler]] = []
+        self._routes: dict[str, list[SampleCallback]] = {}  # key -> its subscribers, until one is added
 
     def transport(self) -> "InprocTransport":
         return InprocTransport(self)
 
+    def _subscribe(self, keyexpr: str, callback: SampleCallback) -> None:
+        self._subs.append((keyexpr, callback))
+        self._routes.clear()
+
     def _deliver(self, key: str, payload: bytes) -> None:
-        for pattern, callback in self._subs:
-            if keyexpr_matches(pattern, key):
-                self.loop.post(lambda cb=callback: cb(key, payload))
+        route = self._routes.get(key)
+        if route is None:
+            route = self._routes[key] = [cb for pattern, cb in self._subs if keyexpr_matches(pattern, key)]
+        for callback in route:
+            self.loop.post(lambda cb=callback: cb(key, payload))
 
     def _set_alive(self, key: str, alive: bool) -> None:
         count = self._alive.get(key, 0) + (1 if alive else -1)
@@ -85,7 +92,7 @@ class InprocTransport:
         self.hub._deliver(key, payload)
 
     def subscribe(self, keyexpr: str, callback: SampleCallback) -> None:
-        self.hub._subs.append((keyexpr, callback))
+        self.hub._subscribe(keyexpr, callback)
 
     def declare_alive(self, key: str) -> None:
         self._tokens.append(key)
