@@ -31,6 +31,18 @@ def check_reads(role: str, reads: tuple[str, ...]) -> None:
                                                    "use the sensor entries the world publishes")
 
 
+def own_checkpoint(replies: list[tuple[str, bytes]], role: str) -> dict[str, Any] | None:
+    """The checkpoint of `role` among the replies to a query of P/state/<role> (None: start cold)."""
+    for _key, payload in replies:
+        try:
+            envelope = Envelope.decode(bytes(payload))
+        except CodecError:
+            continue
+        if envelope.owner == role:
+            return envelope.v
+    return None
+
+
 class Replica:
     """The last HISTORY envelopes of each key, accepted only from the key's owner; counts what it drops."""
 
@@ -183,14 +195,9 @@ class Node:
             self.transport.query(self.keys.state(self.role), self._on_checkpoint)
 
     def _on_checkpoint(self, replies: list[tuple[str, bytes]]) -> None:
-        for _key, payload in replies:
-            try:
-                envelope = Envelope.decode(bytes(payload))
-            except CodecError:
-                continue
-            if envelope.owner == self.role:
-                self._restore(envelope.v)
-                break
+        checkpoint = own_checkpoint(replies, self.role)
+        if checkpoint is not None:
+            self._restore(checkpoint)
         self._hello()
 
     def _restore(self, checkpoint: dict[str, Any]) -> None:

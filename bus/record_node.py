@@ -9,7 +9,7 @@ from bus.codec import CodecError, Envelope, decode_value
 from bus.conductor import RECORDER
 from bus.keys import RunKeys
 from bus.messages import Done, Grant
-from bus.node import Fetcher, Replica
+from bus.node import Fetcher, Replica, own_checkpoint
 from bus.transport import Transport
 
 
@@ -62,16 +62,11 @@ class RecordNode:
             self._hello()
 
     def _on_checkpoint(self, replies: list[tuple[str, bytes]]) -> None:
-        for _key, payload in replies:
-            try:
-                envelope = Envelope.decode(bytes(payload))
-            except CodecError:
-                continue
-            if envelope.owner == RECORDER:
-                state = envelope.v
-                self.persisted = state["persisted"]
-                self.grants = {int(t): bytes(g) for t, g in state["grants"]}
-                self.last_done = Done.decode(state["done"])
+        state = own_checkpoint(replies, RECORDER)
+        if state is not None:
+            self.persisted = state["persisted"]
+            self.grants = {int(t): bytes(g) for t, g in state["grants"]}
+            self.last_done = Done.decode(state["done"])
         self._hello()
 
     def _open(self) -> None:

@@ -124,6 +124,23 @@ def host_run(tmp_path_factory) -> tuple[str, bytes]:
     return last_json(result.stdout)["fingerprint"], (out / RUN_ID / "run.mcap").read_bytes()
 
 
+def _make_secrets(folder: Path) -> None:
+    made = subprocess.run([sys.executable, str(REPO / "docker" / "make_secrets.py"), "--scenario", SCENARIO,
+                           "--out", str(folder)], capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert made.returncode == 0, made.stderr
+
+
+def _stop(processes) -> None:
+    for process in processes:
+        if process.poll() is None:
+            process.terminate()
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+
+
 def _wait_for_line(log: Path, text: str, process: subprocess.Popen, timeout_s: float) -> None:
     waited = subprocess.run(["sh", "-c", f"until grep -q '{text}' '{log}'; do sleep 0.1; done"],
                             timeout=timeout_s, check=False)
@@ -136,9 +153,7 @@ def spread_run(hosts, tmp_path_factory) -> dict:
     base = tmp_path_factory.mktemp("netns")
     secrets, logs, out = base / "secrets", base / "logs", base / "runs" / RUN_ID
     logs.mkdir()
-    made = subprocess.run([sys.executable, str(REPO / "docker" / "make_secrets.py"), "--scenario", SCENARIO,
-                           "--out", str(secrets)], capture_output=True, text=True, cwd=REPO, timeout=120)
-    assert made.returncode == 0, made.stderr
+    _make_secrets(secrets)
     run = ["--scenario", SCENARIO, "--seed", str(SEED), "--ticks", str(TICKS), "--run-id", RUN_ID]
     processes: dict[str, subprocess.Popen] = {}
 
@@ -166,14 +181,7 @@ def spread_run(hosts, tmp_path_factory) -> dict:
         codes = {name: p.wait(timeout=RUN_TIMEOUT_S) for name, p in processes.items() if name != "router"}
         assert conductor.returncode == 0, (logs / "conductor.log").read_text()[-3000:]
     finally:
-        for process in processes.values():
-            if process.poll() is None:
-                process.terminate()
-                try:
-                    process.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    process.kill()
-                    process.wait()
+        _stop(processes.values())
     texts = {name: (logs / f"{name}.log").read_text() for name in processes}
     return {"codes": codes, "logs": texts, "summary": last_json(texts["conductor"]),
             "probe": last_json(texts["probe"]), "recording": (out / "run.mcap").read_bytes()}
@@ -219,9 +227,7 @@ def test_a_host_cut_off_for_5_s_pauses_and_the_run_ends_unchanged(hosts, host_ru
 
     secrets, logs, out = tmp_path / "secrets", tmp_path / "logs", tmp_path / "runs" / RUN_ID
     logs.mkdir()
-    made = subprocess.run([sys.executable, str(REPO / "docker" / "make_secrets.py"), "--scenario", SCENARIO,
-                           "--out", str(secrets)], capture_output=True, text=True, cwd=REPO, timeout=120)
-    assert made.returncode == 0, made.stderr
+    _make_secrets(secrets)
     run = ["--scenario", SCENARIO, "--seed", str(SEED), "--ticks", str(TICKS), "--run-id", RUN_ID]
     processes = {}
     alpha_link = f"v{HOSTS.index('alpha') + 1}"
@@ -252,14 +258,7 @@ def test_a_host_cut_off_for_5_s_pauses_and_the_run_ends_unchanged(hosts, host_ru
         summary = last_json((logs / "conductor.log").read_text())
     finally:
         _ip("-n", hosts.ns("bridge"), "link", "set", alpha_link, "up")
-        for process in processes.values():
-            if process.poll() is None:
-                process.terminate()
-                try:
-                    process.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    process.kill()
-                    process.wait()
+        _stop(processes.values())
     assert stalled, "the run went on while alpha was cut off"
     assert summary["fingerprint"] == host_run[0]
     reader = RunReader(out, quiet=True)
