@@ -36,6 +36,16 @@ def test_known_start_error_below_5_cm_along_the_path():
 
 
 @pytest.mark.slow
+def test_known_start_amcl_error_below_5_cm_along_the_whole_path():
+    """The modern implementation in the same role meets the bound on every cycle of the tour."""
+    errors = errors_of({"scenario": "trinity", "seed": 1, "impl": "amcl",
+                        "params": {"particles": 500, "init": "known"}})
+    assert errors.shape[0] == 2699
+    settled = errors[SETTLE_CYCLES:]
+    assert settled.max() < 0.05, f"max real error {settled.max():.3f} m at cycle {SETTLE_CYCLES + int(settled.argmax())}"
+
+
+@pytest.mark.slow
 def test_kidnapped_robot_is_relocalized():
     # at tick 700 (leaving corridor_w eastwards) the world carries the robot 0.6 m east and 0.8 m south,
     # into corridor_e, where its scripted path (shifted alike) stays clear of the walls for 700 ticks
