@@ -21,7 +21,7 @@ from localizer.config import parse_config
 from localizer.mcl import ThesisMCL
 from localizer.amcl import AMCL
 from localizer.motion import Kinematics
-from localizer.sensor_model import SensorLayout, SensorModel, cached_table
+from localizer.sensor_model import SensorLayout, SensorModel
 from maps.scenario import load_maps
 
 TRINITY = Path(__file__).resolve().parents[1] / "scenarios" / "trinity"

@@ -153,8 +153,8 @@ class _Comparer:
                 was, now = Envelope.decode(recorded[key]).v, Envelope.decode(replayed[key]).v
                 self._difference(key, was, now)
                 if isinstance(was, dict) and isinstance(now, dict):
-                    for field in sorted(set(was) & set(now)):
-                        self._difference(f"{key}.{field}", was[field], now[field], field.endswith("_rad"))
+                    for name in sorted(set(was) & set(now)):
+                        self._difference(f"{key}.{name}", was[name], now[name], name.endswith("_rad"))
         self.current = next(self.recorded, None)
 
     def finish(self) -> None:

@@ -267,7 +267,7 @@ def _sensor(file: str, m: Fields, name: str, x: float, y: float, yaw: float) -> 
         min_range_m=m.number("min_range_m", p.min_range_m, non_negative=True),
         max_range_m=m.number("max_range_m", p.max_range_m, positive=True))
     if sensor.min_range_m >= sensor.max_range_m:
-        raise ScenarioError(file, t.field("min_range_m"), f"min_range_m {sensor.min_range_m:g} >= max_range_m "
+        raise ScenarioError(file, m.field("min_range_m"), f"min_range_m {sensor.min_range_m:g} >= max_range_m "
                             f"{sensor.max_range_m:g}", "give min_range_m < max_range_m (metres)")
     return sensor
 

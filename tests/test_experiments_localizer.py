@@ -1,6 +1,5 @@
 """Experiments: a run's metrics from per-cycle rows, the scenario a job builds, and a short figure run."""
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest

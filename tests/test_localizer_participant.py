@@ -16,7 +16,6 @@ from bus.keys import GROUND_TRUTH_KEYS
 from bus.participant import Context, Entry, Snapshot
 from bus.r250 import R250
 from localizer.participant import Localizer
-from localizer.sensor_model import SensorLayout
 from localizer.synthetic import SyntheticRobot
 from scenarios.loader import load_scenario
 

@@ -3,7 +3,6 @@
 Contract: the estimate follows the true pose (which only this test reads, through the run's observer),
 a kidnapped robot is found again, and the run's fingerprint is the same in-process and over Zenoh.
 """
-import math
 import shutil
 from pathlib import Path
 

@@ -11,7 +11,6 @@ an honest reader, and every reader still sees every role's writes.
 """
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys

@@ -8,7 +8,7 @@ import threading
 
 import pytest
 
-from bus.acl import Credentials, client_config
+from bus.acl import client_config
 from bus.codec import Envelope
 from bus.inproc import run_scenario
 from bus.keys import RunKeys

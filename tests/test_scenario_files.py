@@ -225,3 +225,8 @@ def test_generator_reproduces_the_committed_files(tmp_path):
     for path in floorplans.write_all(tmp_path):
         committed = SCENARIOS_DIR / path.relative_to(tmp_path)
         assert _content(path) == _content(committed), f"{committed}: run python -m world.floorplans"
+
+
+def test_min_range_not_below_max_range(tmp_path):
+    err = error_of(write(tmp_path, sensor_extra="min_range_m = 2.0"))
+    assert err.field == "sensors.min_range_m" and ">= max_range_m" in err.problem and "min_range_m <" in err.fix
