@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import socket
+import sys
 import time
 from pathlib import Path
 
@@ -62,6 +63,8 @@ def run_role(scenario: Scenario, role: str, endpoint: str, run_id: str, credenti
     give_up = time.monotonic() + DUPLICATE_GIVE_UP_S
     node.start()
     if takeover is not None:
+        at = "the next tick boundary" if takeover.get("at_tick") is None else f"tick {takeover['at_tick']}"
+        print(f"{role}: asked to take over at {at}; waiting for the conductor", file=sys.stderr, flush=True)
         transport.loop.call_later(TAKEOVER_TIMEOUT_S, lambda: None if node.announced else transport.loop.stop())
     transport.loop.run(until=lambda: node.finished or (node.refused is not None and time.monotonic() > give_up))
     node.close()

@@ -109,7 +109,7 @@ def test_a_second_instance_of_a_role_is_refused_and_the_run_does_not_fork(counte
         if tick == 50 and not intruder:
             intruder.append(stack._spawn("alpha-again", ["node", "alpha", *stack.common(), "--connect",
                                                          stack.endpoint, "--credentials", str(stack.secrets)]))
-            time.sleep(4.0)  # hold the clock while the intruder starts and says hello
+            time.sleep(8.0)  # hold the clock while the intruder starts and says hello
 
     try:
         stack.start_router()

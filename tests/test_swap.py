@@ -30,7 +30,11 @@ def _swap_over_zenoh(scenario, run_dir, run_id, impl):
         stack.start_router()
         stack.start_roles()
         stack.start_swap("alpha", impl=impl, at_tick=150)
-        time.sleep(4.0)
+        log = stack.logs / "alpha-swap.log"
+        deadline = time.monotonic() + 60
+        while "waiting for the conductor" not in (log.read_text() if log.exists() else ""):
+            assert time.monotonic() < deadline, "the new instance did not ask to take over"
+            time.sleep(0.1)
         summary = run_conductor(scenario, stack.endpoint, run_id, stack.secrets, True, 30.0)
     finally:
         stack.stop()
