@@ -130,7 +130,7 @@ class Conductor:
 
     def _welcome(self, role: str, instance: str) -> None:
         """Tell the instances of `role` which one of them holds it (only that one steps)."""
-        self.transport.put(self.keys.ctl(f"welcome/{role}"), encode_value({"instance": instance, "holder": instance}))
+        self.transport.put(self.keys.ctl(f"welcome/{role}"), encode_value({"holder": instance}))
 
     def _fault(self, role: str, kind: str, **facts) -> None:
         """Announce a fault (the recorder writes it to the recording's events/fault channel)."""
@@ -364,13 +364,14 @@ class Conductor:
     def _grant_next(self, prev: int, manifest: dict[str, int]) -> None:
         wanted = [t for t in self.next_due.values() if t is not None and t < self.end_tick]
         recorder = [RECORDER] if RECORDER in self.required and prev >= 0 else []
-        if wanted and self._due_swap(min(wanted)) is not None and self.swapping is None:
-            self.grant = Grant(min(wanted), min(wanted) * self.dt_ns, (), prev, manifest, dict(self.latest),
+        tick = min(wanted) if wanted else None
+        swap = self._due_swap(tick) if tick is not None and self.swapping is None else None
+        if swap is not None:
+            self.grant = Grant(tick, tick * self.dt_ns, (), prev, manifest, dict(self.latest),
                                self.fingerprint)  # not published: kept so the swap can resume from here
-            self._begin_swap(self._due_swap(min(wanted)), min(wanted))
+            self._begin_swap(swap, tick)
             return
-        if wanted:
-            tick = min(wanted)
+        if tick is not None:
             due = sorted({r for r, t in self.next_due.items() if t == tick} | set(recorder))
             self.grant = Grant(tick, tick * self.dt_ns, tuple(due), prev, manifest, dict(self.latest),
                                self.fingerprint)

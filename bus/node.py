@@ -242,19 +242,20 @@ class Node:
     def _on_welcome(self, _keyexpr: str, payload: bytes) -> None:
         """The conductor accepted an instance of this role: this one may step, or another one has the role."""
         try:
-            message = decode_value(bytes(payload))
-            instance, holder = message["instance"], message.get("holder", "")
+            holder = decode_value(bytes(payload))["holder"]
+            if not isinstance(holder, str):
+                raise TypeError("holder must be an instance id")
         except (CodecError, KeyError, TypeError):
             self.replica.dropped += 1
             return
-        if instance == self.instance:
+        if holder == self.instance:
             self.welcomed, self.refused = True, None
             if self.pending is not None:
                 self._try_step()
         elif not self.welcomed:
             if self.refused is None:  # ask again now and then: the holder may be a process that died
                 self.transport.loop.call_later(REFUSED_RETRY_S, self._retry_hello)
-            self.refused = holder or instance
+            self.refused = holder
 
     def _retry_hello(self) -> None:
         if self.refused is not None and not self.welcomed and not self.finished:

@@ -69,11 +69,11 @@ def run_role(scenario: Scenario, role: str, endpoint: str, run_id: str, credenti
     transport.loop.run(until=lambda: node.finished or (node.refused is not None and time.monotonic() > give_up))
     node.close()
     if node.refused is not None and not node.welcomed:
-        raise SimulationError(role, None, RunKeys(run_id).alive_of_role(role),
+        raise SimulationError(role, None, node.keys.alive_of_role(role),
                               f"another instance ({node.refused[:8]}) already serves this role in the run at "
                               f"{endpoint}; this one did not start. To replace a role, use `simrob swap {role}`")
     if takeover is not None and not node.announced:
-        raise SimulationError(role, None, RunKeys(run_id).ctl(f"swap/{role}"),
+        raise SimulationError(role, None, node.keys.ctl(f"swap/{role}"),
                               f"no conductor handed the role over within {TAKEOVER_TIMEOUT_S:g} s; "
                               f"is the run still going at {endpoint}?")
     return node.steps
