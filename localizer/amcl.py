@@ -78,7 +78,7 @@ class AMCL:
             usable &= z < lay.max_m                       # max-range readings carry no endpoint
             ox, oy = sensor_origins(poses, lay)
             angle = poses[:, 2:3] + lay.yaw_rad[None, :]
-            ex, ey = ox + z[None, :] * np.cos(angle), oy + z[None, :] * np.sin(angle)
+            ex, ey = ox + z[None, :] * detmath.cos(angle), oy + z[None, :] * detmath.sin(angle)
             d = self.field.lookup(ex, ey)
             p = c.z_hit * detmath.exp(-(d * d) / (2.0 * c.sigma_hit_m ** 2)) + c.z_rand / lay.max_m[None, :]
         else:
@@ -178,7 +178,7 @@ class AMCL:
         total = wn.sum()
         x = float((wn * p[:, 0]).sum() / total)
         y = float((wn * p[:, 1]).sum() / total)
-        theta = float(detmath.atan2((wn * np.sin(p[:, 2])).sum(), (wn * np.cos(p[:, 2])).sum()))
+        theta = float(detmath.atan2((wn * detmath.sin(p[:, 2])).sum(), (wn * detmath.cos(p[:, 2])).sum()))
         de = np.sqrt((p[:, 0] - x) ** 2 + (p[:, 1] - y) ** 2)
         spread = float((w * de).sum() / w.sum())
         grouped = float((w * (de <= radius)).sum() / w.sum())

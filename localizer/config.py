@@ -20,7 +20,8 @@ MODELS = ("table", "exact")
 
 @dataclass(frozen=True)
 class LocalizerConfig:
-    """Everything `[roles.localizer]` may set, with the thesis's values as defaults.
+    """Everything `[roles.localizer]` may set, with the thesis's values as defaults (taken from MCLParams,
+    LocalizedRule and Kinematics, which document them).
 
     init: 'known' (normal spread of init_pos_std_m / init_theta_std_rad around init_pose, default the
     robot's start pose, each particle with init_probability), 'region' (uniform in region init_region),
@@ -29,29 +30,30 @@ class LocalizerConfig:
     """
 
     impl: str = "thesis"            # set by the participant class, not a [roles.localizer] key
-    particles: int = 500
+    particles: int = MCLParams.n_particles
     init: str = "uniform"
     init_pose: tuple[float, float, float] | None = None
     init_pos_std_m: float = 0.04
     init_theta_std_rad: float = math.radians(4.0)
     init_probability: float = 0.0
     init_region: int = 0
-    relocalize_below: float = 0.77
-    relocalize_fraction: float = 0.30
-    distance_filter: bool = True
-    filter_above: float = 0.95
-    filter_margin_m: float = 0.03
-    filter_margin_frac: float = 0.15
-    localized_probability: float = 0.90
-    localized_dispersion_m: float = 0.02
-    localized_grouped: float = 0.90
-    localized_cycles: int = 10
-    group_similarity: float = 0.95
-    group_radius_m: float = 0.05
-    noise_distance: float = 0.10
-    noise_turn: float = 0.10
-    noise_xy_m: float = 0.0003
-    noise_theta_rad: float = 0.0015
+    selection_power: int = MCLParams.selection_power
+    relocalize_below: float = MCLParams.relocalize_below
+    relocalize_fraction: float = MCLParams.relocalize_fraction
+    distance_filter: bool = MCLParams.distance_filter
+    filter_above: float = MCLParams.filter_above
+    filter_margin_m: float = MCLParams.filter_margin_m
+    filter_margin_frac: float = MCLParams.filter_margin_frac
+    localized_probability: float = LocalizedRule.probability
+    localized_dispersion_m: float = LocalizedRule.dispersion_m
+    localized_grouped: float = LocalizedRule.grouped
+    localized_cycles: int = LocalizedRule.cycles
+    group_similarity: float = LocalizedRule.group_similarity
+    group_radius_m: float = LocalizedRule.group_radius_m
+    noise_distance: float = Kinematics.noise_distance
+    noise_turn: float = Kinematics.noise_turn
+    noise_xy_m: float = Kinematics.noise_xy_m
+    noise_theta_rad: float = Kinematics.noise_theta_rad
     model: str = "table"
     table_cell_m: float = 0.01
     table_n_theta: int = 360
@@ -71,8 +73,9 @@ class LocalizerConfig:
     likelihood: str = "beam"              # measured better than "field" on the Trinity tour
 
     def mcl_params(self) -> MCLParams:
-        return MCLParams(self.particles, self.relocalize_below, self.relocalize_fraction, self.distance_filter,
-                         self.filter_above, self.filter_margin_m, self.filter_margin_frac, self.rule())
+        return MCLParams(self.particles, self.selection_power, self.relocalize_below, self.relocalize_fraction,
+                         self.distance_filter, self.filter_above, self.filter_margin_m, self.filter_margin_frac,
+                         self.rule())
 
     def rule(self) -> LocalizedRule:
         return LocalizedRule(self.localized_probability, self.localized_dispersion_m, self.localized_grouped,

@@ -10,6 +10,16 @@ Similarity (how the distance W_p becomes a number in [0, 1]): with U_p the senso
 
 A particle off the enclosed map area, or with no usable sensor, gets similarity 0. The estimate is
 the most similar particle and its probability is its similarity.
+
+Resampling has two modes. Searching (a uniform start, and after every relocalization) draws particle p
+in proportion to sim_p, the thesis's roulette as written. Tracking (from the cycle the localized rule
+holds, and from a known start) draws in proportion to sim_p ** selection_power: with the literal weights
+a tracking cloud's particles differ by a few per cent (at the true pose sim is about 0.92 and a few
+centimetres off about 0.88, because the sonars' random rays alone leave ~8 cm of mismatch per sensor),
+so particles a few centimetres off survive for tens of cycles and one of them is often the best of its
+cycle. Since sim ** k ≈ exp(−k · W_p / W_max), the power makes the similarity a likelihood of length
+scale W_max / k (13 cm for Trinity's sonars at the default k = 30). Searching stays literal because the
+sharp weights would collapse a uniform cloud onto the first plausible pose within a few cycles.
 """
 from __future__ import annotations
 
@@ -17,6 +27,8 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
+
+from bus import detmath
 
 from localizer.estimate import LocalizedRule, RuleTracker, dispersion
 from localizer.motion import Kinematics, move, wrap
@@ -30,13 +42,16 @@ TWO_PI = 2.0 * np.pi
 class MCLParams:
     """Every threshold of the thesis's localizer, with its value as default (§7.1: 77%, 30%, 95%).
 
-    relocalize_below: best probability under which the worst `relocalize_fraction` particles are
+    selection_power: the tracking mode's resampling weights are similarity ** selection_power (1: the
+    thesis's literal roulette in both modes; see the module docstring). relocalize_below: best probability under which the worst
+    `relocalize_fraction` particles are
     re-drawn uniformly. filter_above: particles whose probability (from the previous cycle) exceeds it
     run the distance filter, which drops sensor s when SS_s − SR_s > filter_margin_m + filter_margin_frac · SS_s
     (the real reading much shorter than the map predicts: an unmapped obstacle).
     """
 
     n_particles: int = 500
+    selection_power: int = 30
     relocalize_below: float = 0.77
     relocalize_fraction: float = 0.30
     distance_filter: bool = True
@@ -74,6 +89,7 @@ class ThesisMCL:
             model, free, inside, kinematics, params, rng
         self.particles = np.zeros((params.n_particles, 4))
         self.tracker = RuleTracker(params.rule)
+        self.tracking = False            # the resampling mode (module docstring)
         layout = model.layout
         self._span2 = (layout.max_m - layout.min_m) ** 2
 
@@ -86,11 +102,13 @@ class ThesisMCL:
         self.particles = np.column_stack([x_m + pos_std_m * noise[0], y_m + pos_std_m * noise[1],
                                           wrap(theta_rad + theta_std_rad * noise[2]), np.full(n, probability)])
         self.tracker.streak = 0
+        self.tracking = True
 
     def init_uniform(self, within: np.ndarray | None = None) -> None:
         """Particles uniform over the free space (or over the free cells flagged in `within`, flat bool)."""
         self.particles = self._uniform(self.params.n_particles, within)
         self.tracker.streak = 0
+        self.tracking = False
 
     def _uniform(self, n: int, within: np.ndarray | None = None) -> np.ndarray:
         xy = self.free.sample(self.rng, n, within)
@@ -122,11 +140,12 @@ class ThesisMCL:
         return np.clip(sim, 0.0, 1.0), used, simulated
 
     def resample(self, sim: np.ndarray) -> np.ndarray:
-        """Roulette selection on the accumulated similarity (thesis: WA_p = Σ_{i>p} W_i, R uniform in
-        [0, TW), take the particle with the largest WA below R); particles given sorted by decreasing sim.
+        """Roulette selection on the accumulated weight, sim or (tracking) sim ** selection_power (thesis:
+        WA_p = Σ_{i>p} W_i, R uniform in [0, TW), take the particle with the largest WA below R); particles
+        given sorted by decreasing sim.
         Returns (N,) indices into the sorted set."""
         n = sim.shape[0]
-        cumulative = np.cumsum(sim)
+        cumulative = np.cumsum(integer_power(sim, self.params.selection_power) if self.tracking else sim)
         total = cumulative[-1]
         if not total > 0:
             return np.arange(n)
@@ -157,10 +176,11 @@ class ThesisMCL:
         self.particles = particles
         spread, grouped = dispersion(particles[:, :2], particles[:, 3], 0, p.rule)
         self.tracker.update(best_probability, spread, grouped)
+        self.tracking = not relocalized and (self.tracking or self.tracker.localized)
         ox, oy = sensor_origins(best_pose[None, :], self.model.layout)
         angle = best_pose[2] + self.model.layout.yaw_rad[filtered]
         hits = readings_m[filtered]
-        points = np.column_stack([ox[0, filtered] + hits * np.cos(angle), oy[0, filtered] + hits * np.sin(angle)])
+        points = np.column_stack([ox[0, filtered] + hits * detmath.cos(angle), oy[0, filtered] + hits * detmath.sin(angle)])
         return Update(best_pose, best_probability, spread, grouped, relocalized, filtered.astype(np.int64),
                       hits, points.reshape(-1, 2))
 
@@ -170,8 +190,21 @@ class ThesisMCL:
 
     # --- checkpoint ---------------------------------------------------------------------------
     def state(self) -> dict:
-        return {"particles": self.particles.copy(), "streak": int(self.tracker.streak)}
+        return {"particles": self.particles.copy(), "streak": int(self.tracker.streak), "tracking": self.tracking}
 
     def restore(self, state: Mapping[str, Any]) -> None:
         self.particles = np.array(state["particles"], dtype=np.float64).reshape(-1, 4)
         self.tracker.streak = int(state["streak"])
+        self.tracking = bool(state["tracking"])
+
+
+def integer_power(x: np.ndarray, k: int) -> np.ndarray:
+    """x ** k for an integer k >= 1 by repeated squaring: products only, so the bits do not depend on libm."""
+    result, base = None, np.asarray(x, dtype=np.float64)
+    while True:
+        if k & 1:
+            result = base if result is None else result * base
+        k >>= 1
+        if not k:
+            return result
+        base = base * base

@@ -6,6 +6,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from bus import detmath
+
 
 @dataclass(frozen=True)
 class Kinematics:
@@ -31,7 +33,7 @@ def move(particles: np.ndarray, encoders: Mapping[str, float], dt_s: float, kin:
     """(N, >=3) particles (x_m, y_m, theta_rad, ...) moved by one encoder reading over dt_s; a new array.
 
     Ackermann encoders: speed_mps, steer_rad; differential: left_mps, right_mps. Draws 5 normals per
-    particle. Midpoint integration of the arc (exact to O(step · dθ²)).
+    particle. Midpoint integration of the arc (exact to O(step · dθ²)); trigonometry through bus.detmath.
     """
     n = particles.shape[0]
     noise = np.asarray(rng.normal_array(5 * n, 0.0, 1.0), dtype=np.float64).reshape(5, n)
@@ -42,16 +44,16 @@ def move(particles: np.ndarray, encoders: Mapping[str, float], dt_s: float, kin:
         steer = float(encoders["steer_rad"])
         d = distance * (1.0 + kin.noise_distance * noise[0])
         s = steer * (1.0 + kin.noise_turn * noise[1])
-        dtheta = d * np.sin(s) / (np.cos(s) * kin.wheelbase_m)
+        dtheta = d * detmath.sin(s) / (detmath.cos(s) * kin.wheelbase_m)
         # rear axle = pose - rear_axle_x_m along the heading; the pivot follows the bicycle model
-        rx = particles[:, 0] - kin.rear_axle_x_m * np.cos(theta)
-        ry = particles[:, 1] - kin.rear_axle_x_m * np.sin(theta)
+        rx = particles[:, 0] - kin.rear_axle_x_m * detmath.cos(theta)
+        ry = particles[:, 1] - kin.rear_axle_x_m * detmath.sin(theta)
         mid = theta + 0.5 * dtheta
-        rx = rx + d * np.cos(mid)
-        ry = ry + d * np.sin(mid)
+        rx = rx + d * detmath.cos(mid)
+        ry = ry + d * detmath.sin(mid)
         new_theta = theta + dtheta
-        out[:, 0] = rx + kin.rear_axle_x_m * np.cos(new_theta)
-        out[:, 1] = ry + kin.rear_axle_x_m * np.sin(new_theta)
+        out[:, 0] = rx + kin.rear_axle_x_m * detmath.cos(new_theta)
+        out[:, 1] = ry + kin.rear_axle_x_m * detmath.sin(new_theta)
     else:
         left = float(encoders["left_mps"]) * dt_s
         right = float(encoders["right_mps"]) * dt_s
@@ -59,8 +61,8 @@ def move(particles: np.ndarray, encoders: Mapping[str, float], dt_s: float, kin:
         d = d0 * (1.0 + kin.noise_distance * noise[0])
         dtheta = dth0 + kin.noise_turn * (abs(right - left) / kin.track_m) * noise[1]
         mid = theta + 0.5 * dtheta
-        out[:, 0] = particles[:, 0] + d * np.cos(mid)
-        out[:, 1] = particles[:, 1] + d * np.sin(mid)
+        out[:, 0] = particles[:, 0] + d * detmath.cos(mid)
+        out[:, 1] = particles[:, 1] + d * detmath.sin(mid)
         new_theta = theta + dtheta
     out[:, 0] += kin.noise_xy_m * noise[2]
     out[:, 1] += kin.noise_xy_m * noise[3]

@@ -1,8 +1,8 @@
 """Simulated range sensors on the polygonal map for many particles: exact ray–segment cast and a range table.
 
 A sensor reading is the shortest of its rays (at the centres of n equal parts of the aperture), clipped to
-[min_m, max_m]; max_m when no wall is hit. Only + - * / sqrt sin cos floor on float64: the same bits on
-every CPU.
+[min_m, max_m]; max_m when no wall is hit. Only + - * / floor on float64 and bus.detmath's sin and cos: the
+same bits on every CPU.
 """
 from __future__ import annotations
 
@@ -10,6 +10,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from bus import detmath
 
 TWO_PI = 2.0 * math.pi
 MM_PER_M = 1000.0
@@ -59,14 +61,14 @@ class SensorLayout:
              min_m: float = 0.01, max_m: float = 1.0, error: float = 0.05) -> "SensorLayout":
         """n sensors evenly around the robot (the thesis's ring: 16 sonars every 22.5°)."""
         yaw = np.arange(n) * (TWO_PI / n)
-        return SensorLayout(radius_m * np.cos(yaw), radius_m * np.sin(yaw), yaw, np.full(n, aperture_rad),
+        return SensorLayout(radius_m * detmath.cos(yaw), radius_m * detmath.sin(yaw), yaw, np.full(n, aperture_rad),
                             np.full(n, n_rays, dtype=np.int64), np.full(n, min_m), np.full(n, max_m),
                             np.full(n, error))
 
 
 def sensor_origins(poses: np.ndarray, layout: SensorLayout) -> tuple[np.ndarray, np.ndarray]:
     """(N, 3) poses (x_m, y_m, theta_rad) -> sensor origins x, y of shape (N, S) in metres."""
-    c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+    c, s = detmath.cos(poses[:, 2])[:, None], detmath.sin(poses[:, 2])[:, None]
     ox = poses[:, 0:1] + c * layout.x_m[None, :] - s * layout.y_m[None, :]
     oy = poses[:, 1:2] + s * layout.x_m[None, :] + c * layout.y_m[None, :]
     return ox, oy
@@ -82,7 +84,7 @@ def cast_segments(ox: np.ndarray, oy: np.ndarray, angle_rad: np.ndarray, segment
         return out
     ax, ay = segments_m[:, 0][None, :], segments_m[:, 1][None, :]
     ex, ey = (segments_m[:, 2] - segments_m[:, 0])[None, :], (segments_m[:, 3] - segments_m[:, 1])[None, :]
-    dxs, dys = np.cos(angle_rad), np.sin(angle_rad)
+    dxs, dys = detmath.cos(angle_rad), detmath.sin(angle_rad)
     step = max(1, chunk // segments_m.shape[0])
     for a in range(0, n, step):
         b = min(n, a + step)
@@ -128,7 +130,7 @@ class RangeTable:
         plane = np.empty((self.nx, self.ny))
         for k in range(self.n_theta):
             angle = k * TWO_PI / self.n_theta
-            dx, dy = math.cos(angle), math.sin(angle)
+            dx, dy = float(detmath.cos(angle)), float(detmath.sin(angle))
             plane.fill(cap)
             for ax, ay, bx, by in segments:
                 ex, ey = bx - ax, by - ay

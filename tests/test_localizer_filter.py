@@ -19,7 +19,7 @@ import pytest
 
 from bus.r250 import R250
 from localizer.estimate import LocalizedRule, RuleTracker, dispersion
-from localizer.mcl import MCLParams, ThesisMCL
+from localizer.mcl import MCLParams, ThesisMCL, integer_power
 from localizer.motion import Kinematics
 from localizer.sensor_model import SensorLayout, SensorModel
 from localizer.synthetic import SyntheticRobot
@@ -82,6 +82,26 @@ def test_localized_rule_needs_more_than_ten_cycles_of_all_three_conditions():
         assert not RuleTracker(LocalizedRule()).rule.holds(*args)
 
 
+def test_integer_power_is_the_power_by_products():
+    x = np.linspace(0.0, 1.0, 1001)
+    for k in (1, 2, 7, 30, 31):
+        assert np.allclose(integer_power(x, k), x ** k, rtol=1e-13, atol=0)
+    assert integer_power(x, 1) is not None and np.array_equal(integer_power(x, 1), x)
+
+
+@pytest.mark.parametrize("tracking, power, best_share", [(True, 1, (0.50, 0.56)), (True, 30, (0.95, 0.98)),
+                                                        (False, 30, (0.50, 0.56))])
+def test_selection_power_sets_how_strongly_tracking_favours_the_most_similar(tracking, power, best_share):
+    """Two halves with similarity 0.95 and 0.85: the literal roulette keeps them nearly even (0.95 / 1.80 =
+    53 % for the better half); tracking with power 30 gives it 1 / (1 + (0.85/0.95)**30) = 96 %; searching
+    ignores the power."""
+    mcl = make_filter(2000, 5, selection_power=power)
+    mcl.tracking = tracking
+    chosen = mcl.resample(np.repeat([0.95, 0.85], 1000))
+    share = np.count_nonzero(chosen < 1000) / chosen.size
+    assert best_share[0] < share < best_share[1]
+
+
 def test_known_start_tracks_the_robot_within_5_cm():
     robot = SyntheticRobot(PLAN.segments_m, LAYOUT, WAYPOINTS, [1.15, 0.2, math.pi / 2], seed=2)
     mcl = make_filter(300, 11)
@@ -103,9 +123,15 @@ def test_kidnapped_robot_is_relocalized():
             r.waypoints_m = np.array([[0.75, 2.15], [0.3, 2.2], [0.3, 1.7], [0.75, 1.7]])
             r.target = 0
 
-    errors, localized = drive(mcl, robot, 1100, kidnap)
+    modes = []
+    errors, localized = drive(mcl, robot, 1100, lambda k, r: (kidnap(k, r), modes.append(mcl.tracking)))
     assert errors[140] < 0.05 and errors[150:160].max() > 0.5   # was right, then wrong after the kidnap
     assert np.median(errors[-100:]) < 0.15                # found again (in room1, within 15 cm)
+    modes = np.array(modes)                               # the mode each cycle started in
+    assert modes[:150].all()                              # a believed start tracks ...
+    assert not modes[150:].all()                          # ... a relocalization after the kidnap searches ...
+    first_search = 150 + int(np.argmin(modes[150:]))
+    assert modes[first_search:].any() == localized[first_search:].any()   # ... until localized again
 
 
 @pytest.mark.parametrize("seed", [4])

@@ -23,15 +23,23 @@ def errors_of(job):
 
 
 @pytest.mark.slow
-def test_known_start_error_below_5_cm_along_the_path():
-    errors = errors_of({"scenario": "trinity", "seed": 1, "impl": "thesis",
+@pytest.mark.parametrize("seed", [1, 2])
+def test_known_start_error_below_5_cm_along_the_path(seed):
+    errors = errors_of({"scenario": "trinity", "seed": seed, "impl": "thesis",
                         "params": {"particles": 500, "init": "known"}})
     assert errors.shape[0] == 2699
     settled = errors[SETTLE_CYCLES:]          # the start is known to 4 cm / 4 degrees; one second to settle
-    # the estimate is the single best particle: a few isolated cycles jump to a neighbour up to ~6 cm away
-    assert np.percentile(settled, 99) < 0.05
-    assert settled.max() < 0.07, f"max real error {settled.max():.3f} m at cycle {SETTLE_CYCLES + int(settled.argmax())}"
+    assert settled.max() < 0.05, f"max real error {settled.max():.3f} m at cycle {SETTLE_CYCLES + int(settled.argmax())}"
     assert settled.mean() < 0.02
+
+
+@pytest.mark.slow
+def test_the_literal_roulette_lets_the_estimate_jump_further():
+    """selection_power = 1 (the thesis's roulette read literally) on the same run: the single best particle
+    is now and then a neighbour several centimetres away; the default power keeps every cycle within 5 cm."""
+    literal = errors_of({"scenario": "trinity", "seed": 1, "impl": "thesis",
+                         "params": {"particles": 500, "init": "known", "selection_power": 1}})[SETTLE_CYCLES:]
+    assert literal.max() > 0.05 and np.count_nonzero(literal > 0.05) >= 5
 
 
 @pytest.mark.slow

@@ -200,6 +200,32 @@ EXPERIMENTS: dict[str, tuple[Callable, Callable]] = {
 }
 
 
+def parse_params(items: list[str]) -> dict[str, Any]:
+    """["key=value", ...] (values in TOML syntax) -> {key: value}; ValueError naming the bad item."""
+    import tomllib
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"--param {item!r}: write KEY=VALUE, e.g. --param selection_power=1")
+        try:
+            out[key.strip()] = tomllib.loads(f"v = {value.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            raise ValueError(f"--param {item!r}: {value.strip()!r} is not a TOML value (strings need quotes)") from None
+    return out
+
+
+def check_jobs(jobs: list[dict]) -> None:
+    """Build every distinct job's scenario once, so a bad parameter fails before any run starts."""
+    from scenarios.experiments.runner import build
+    seen = set()
+    for job in jobs:
+        key = (job["scenario"], job["impl"], json.dumps(job["params"], sort_keys=True))
+        if key not in seen:
+            seen.add(key)
+            build(job)
+
+
 def run_all(jobs: list[dict], n_jobs: int, progress: bool = True) -> list[dict]:
     """Run jobs (in a process pool when n_jobs > 1) with a rich progress bar; results in job order."""
     from rich.progress import Progress
@@ -233,11 +259,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--impl", choices=("thesis", "amcl"), default="thesis")
     parser.add_argument("--ticks", type=int, default=None, help="override the run length")
     parser.add_argument("--png", type=Path, default=None, help="where figure-7-4 writes its PNG")
+    parser.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                        help="set a [roles.localizer] parameter in every run (TOML value), e.g. selection_power=1")
     args = parser.parse_args(argv)
     if args.seeds < 1 or args.jobs < 1:
         parser.error("--seeds and --jobs must be at least 1")
+    try:
+        overrides = parse_params(args.param)
+    except ValueError as error:
+        parser.error(str(error))
     make_jobs, report = EXPERIMENTS[args.name]
-    jobs = make_jobs(args)
+    jobs = [{**job, "params": {**job["params"], **overrides}} for job in make_jobs(args)]
+    check_jobs(jobs)
     results = run_all(jobs, args.jobs, progress=not args.json and sys.stderr.isatty())
     if args.json:
         print(json.dumps([{"job": r["job"], "metrics": r["metrics"]} for r in results], indent=2))
