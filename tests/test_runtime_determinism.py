@@ -53,11 +53,14 @@ def test_shipped_worlds_are_deterministic_in_process_and_over_zenoh(name, tmp_pa
     assert over_zenoh.dropped == 0 and over_zenoh.forged == 0
 
 
-def test_worlds_are_the_same_with_other_cpu_kernels_in_every_participant():
-    """numpy's SIMD dispatch and glibc's FMA variants changed (DESIGN §6) for every process of the run."""
-    plain = last_json(run_cli("run", "trinity", "--ticks", "150", "--no-record", "--json").stdout)
+def test_worlds_are_the_same_with_other_cpu_kernels_in_every_participant(tmp_path):
+    """numpy's SIMD dispatch and glibc's FMA variants changed (DESIGN §6) for every process of the run:
+    world, driver and the thesis localizer, which localizes at tick ~300 and then tracks."""
+    run = ("run", "trinity", "--ticks", "400", "--no-rrd", "--json", "--out")
+    plain = last_json(run_cli(*run, str(tmp_path / "plain")).stdout)
+    assert plain["localization"]["first_localized_tick"] < 390
     env = {"NPY_DISABLE_CPU_FEATURES": "AVX512_ICL AVX512_SPR X86_V4 AVX2 FMA3 X86_V3",
            "GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX2,-FMA"}
-    limited = run_cli("run", "trinity", "--ticks", "150", "--no-record", "--json", env=env)
+    limited = run_cli(*run, str(tmp_path / "limited"), env=env)
     assert limited.returncode == 0, limited.stderr
     assert last_json(limited.stdout)["fingerprint"] == plain["fingerprint"]

@@ -234,7 +234,7 @@ def run_all(jobs: list[dict], n_jobs: int, progress: bool = True) -> list[dict]:
     with Progress(disable=not progress, transient=False) as bar:
         task = bar.add_task("runs", total=len(jobs))
         if n_jobs > 1:
-            with multiprocessing.get_context("fork").Pool(n_jobs) as pool:
+            with multiprocessing.get_context("fork").Pool(n_jobs, initializer=_worker_signals) as pool:
                 for i, result in pool.imap_unordered(_indexed_run, indexed):
                     results[i] = result
                     bar.advance(task)
@@ -243,6 +243,14 @@ def run_all(jobs: list[dict], n_jobs: int, progress: bool = True) -> list[dict]:
                 results[i] = run_job(job)
                 bar.advance(task)
     return [r for r in results if r is not None]
+
+
+def _worker_signals() -> None:
+    """Pool workers end quietly when the pool terminates them (the CLI's SIGTERM handler would print a
+    KeyboardInterrupt traceback from every worker); Ctrl-C is left to the parent."""
+    import signal
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _indexed_run(item: tuple[int, dict]) -> tuple[int, dict]:
