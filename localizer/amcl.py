@@ -158,7 +158,8 @@ class AMCL:
         poses = self.resample(weights, p_random)
         self.particles = np.column_stack([poses, np.full(poses.shape[0], 1.0 / poses.shape[0])])
         empty = np.zeros(0, dtype=np.int64)
-        return Update(pose, probability, spread, grouped, p_random > 0, empty, np.zeros(0), np.zeros((0, 2)))
+        return Update(pose, probability, spread, grouped, p_random > 0, empty, np.zeros(0), np.zeros((0, 2)),
+                      np.zeros(0, dtype=bool))
 
     def estimate(self) -> tuple[np.ndarray, float, float]:
         """Weighted mean of the particles within 2 group radii of the heaviest particle of the heaviest

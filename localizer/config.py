@@ -44,6 +44,8 @@ class LocalizerConfig:
     filter_above: float = MCLParams.filter_above
     filter_margin_m: float = MCLParams.filter_margin_m
     filter_margin_frac: float = MCLParams.filter_margin_frac
+    tracking_filter: bool = MCLParams.tracking_filter
+    tracking_filter_max_sensors: int = MCLParams.tracking_filter_max_sensors
     localized_probability: float = LocalizedRule.probability
     localized_dispersion_m: float = LocalizedRule.dispersion_m
     localized_grouped: float = LocalizedRule.grouped
@@ -75,7 +77,7 @@ class LocalizerConfig:
     def mcl_params(self) -> MCLParams:
         return MCLParams(self.particles, self.selection_power, self.relocalize_below, self.relocalize_fraction,
                          self.distance_filter, self.filter_above, self.filter_margin_m, self.filter_margin_frac,
-                         self.rule())
+                         self.tracking_filter, self.tracking_filter_max_sensors, self.rule())
 
     def rule(self) -> LocalizedRule:
         return LocalizedRule(self.localized_probability, self.localized_dispersion_m, self.localized_grouped,

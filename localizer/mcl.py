@@ -11,15 +11,26 @@ Similarity (how the distance W_p becomes a number in [0, 1]): with U_p the senso
 A particle off the enclosed map area, or with no usable sensor, gets similarity 0. The estimate is
 the most similar particle and its probability is its similarity.
 
-Resampling has two modes. Searching (a uniform start, and after every relocalization) draws particle p
-in proportion to sim_p, the thesis's roulette as written. Tracking (from the cycle the localized rule
-holds, and from a known start) draws in proportion to sim_p ** selection_power: with the literal weights
-a tracking cloud's particles differ by a few per cent (at the true pose sim is about 0.92 and a few
-centimetres off about 0.88, because the sonars' random rays alone leave ~8 cm of mismatch per sensor),
-so particles a few centimetres off survive for tens of cycles and one of them is often the best of its
-cycle. Since sim ** k ≈ exp(−k · W_p / W_max), the power makes the similarity a likelihood of length
-scale W_max / k (13 cm for Trinity's sonars at the default k = 30). Searching stays literal because the
-sharp weights would collapse a uniform cloud onto the first plausible pose within a few cycles.
+The filter has two modes. Searching (a uniform or region start, and after every relocalization) is
+the thesis as written. Tracking (from the cycle the localized rule holds, and from a known start)
+departs from it in two places, both measured on the Trinity tour and the dynamic levels:
+
+* Resampling draws in proportion to sim_p ** selection_power instead of sim_p. With the literal
+  weights a tracking cloud's particles differ by a few per cent (at the true pose sim is about 0.92,
+  a few centimetres off about 0.88: the sonars' random rays alone leave ~8 cm of mismatch per sensor),
+  so particles a few centimetres off survive for tens of cycles and one of them is often the best of
+  its cycle (jumps of 5-8 cm). sim ** k ≈ exp(−k · W_p / W_max) makes the similarity a likelihood of
+  length scale W_max / k (13 cm for Trinity's sonars at k = 30).
+* The distance filter selects the particles within filter_above of the best one (probability above
+  95 % of the best's) and drops readings that disagree with the map either way: shorter (an unmapped
+  obstacle) or longer (a mapped wall that is gone), at most tracking_filter_max_sensors per particle,
+  the largest disagreements first. With the absolute 95 % a known start on dynamic level 3 never
+  reached 95 % (the moved walls hold the true pose near 0.85), the filter never ran and the pose was
+  lost within 150 cycles; the cap keeps a wrong pose from explaining most of its sensors away.
+
+Searching stays literal because sharp weights collapse a uniform cloud onto the first plausible pose
+within a few cycles, and a relative filter lets wrong poses drop the sensors that contradict them.
+selection_power = 1 with tracking_filter = False is the thesis's algorithm throughout.
 """
 from __future__ import annotations
 
@@ -42,12 +53,11 @@ TWO_PI = 2.0 * np.pi
 class MCLParams:
     """Every threshold of the thesis's localizer, with its value as default (§7.1: 77%, 30%, 95%).
 
-    selection_power: the tracking mode's resampling weights are similarity ** selection_power (1: the
-    thesis's literal roulette in both modes; see the module docstring). relocalize_below: best probability under which the worst
-    `relocalize_fraction` particles are
+    relocalize_below: best probability under which the worst `relocalize_fraction` particles are
     re-drawn uniformly. filter_above: particles whose probability (from the previous cycle) exceeds it
     run the distance filter, which drops sensor s when SS_s − SR_s > filter_margin_m + filter_margin_frac · SS_s
-    (the real reading much shorter than the map predicts: an unmapped obstacle).
+    (the real reading much shorter than the map predicts: an unmapped obstacle). selection_power,
+    tracking_filter and tracking_filter_max_sensors shape the tracking mode (module docstring).
     """
 
     n_particles: int = 500
@@ -58,6 +68,8 @@ class MCLParams:
     filter_above: float = 0.95
     filter_margin_m: float = 0.03
     filter_margin_frac: float = 0.15
+    tracking_filter: bool = True
+    tracking_filter_max_sensors: int = 6
     rule: LocalizedRule = field(default_factory=LocalizedRule)
 
 
@@ -74,6 +86,7 @@ class Update:
     filtered: np.ndarray          # (k,) int64 sensor indices
     filtered_readings_m: np.ndarray  # (k,)
     filtered_points_m: np.ndarray    # (k, 2) where those readings hit, on the map frame
+    filtered_longer: np.ndarray      # (k,) bool: the reading was longer than the map predicts (a mapped wall missing)
 
 
 class ThesisMCL:
@@ -129,9 +142,16 @@ class ThesisMCL:
         real = np.where(usable, readings_m, 0.0)
         used = np.broadcast_to(usable, simulated.shape).copy()
         if p.distance_filter:
-            selected = prior > p.filter_above
-            short = (simulated - real[None, :]) > (p.filter_margin_m + p.filter_margin_frac * simulated)
-            used &= ~(short & selected[:, None])
+            relative = p.tracking_filter and self.tracking
+            selected = prior > p.filter_above * (prior.max() if relative else 1.0)
+            gap = simulated - real[None, :]
+            margin = p.filter_margin_m + p.filter_margin_frac * simulated
+            excess = (np.abs(gap) if relative else gap) - margin
+            disagree = excess > 0
+            if relative and p.tracking_filter_max_sensors < disagree.shape[1]:
+                rank = np.argsort(np.argsort(-excess, axis=1, kind="stable"), axis=1, kind="stable")
+                disagree &= rank < p.tracking_filter_max_sensors
+            used &= ~(disagree & selected[:, None])
         diff = np.where(used, real[None, :] - simulated, 0.0)
         w = np.sqrt((diff * diff).sum(axis=1))
         w_max = np.sqrt(np.where(used, self._span2[None, :], 0.0).sum(axis=1))
@@ -181,8 +201,9 @@ class ThesisMCL:
         angle = best_pose[2] + self.model.layout.yaw_rad[filtered]
         hits = readings_m[filtered]
         points = np.column_stack([ox[0, filtered] + hits * detmath.cos(angle), oy[0, filtered] + hits * detmath.sin(angle)])
+        longer = readings_m[filtered] > simulated[0, filtered]
         return Update(best_pose, best_probability, spread, grouped, relocalized, filtered.astype(np.int64),
-                      hits, points.reshape(-1, 2))
+                      hits, points.reshape(-1, 2), longer)
 
     def replace_map(self, model: SensorModel, plan: Any) -> None:
         """Use an updated map from now on (functional/map_updates)."""

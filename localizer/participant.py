@@ -36,7 +36,8 @@ class Localizer(Participant):
     modern one in the same role and contract.
 
     Entries: estimate {x_m, y_m, theta_rad, probability, dispersion_m, grouped, localized, cycles_localized};
-    filtered {sensors (k,) int64, readings_m (k,), points (k, 2)}; particles (≤ 500, 4) x, y, θ, probability;
+    filtered {sensors (k,) int64, readings_m (k,), points (k, 2), longer (k,) bool: the reading was longer
+    than the map predicts, i.e. a mapped wall is missing, rather than shorter, an unmapped obstacle}; particles (≤ 500, 4) x, y, θ, probability;
     dropped: readings and encoder values rejected as malformed or non-finite so far.
 
     Reads functional/map_updates = {"version": int, "ops": [op, ...]}: the full list of edits since the
@@ -171,7 +172,7 @@ class Localizer(Participant):
             u = self.filter.update(readings)
             self.last = {"pose": u.pose, "probability": u.probability, "dispersion_m": u.dispersion_m,
                          "grouped": u.grouped, "filtered": u.filtered, "readings": u.filtered_readings_m,
-                         "points": u.filtered_points_m}
+                         "points": u.filtered_points_m, "longer": u.filtered_longer}
         return self._entries()
 
     def _entries(self) -> dict[str, Any]:
@@ -180,7 +181,7 @@ class Localizer(Participant):
             best = int(np.argmax(particles[:, 3]))
             last = {"pose": particles[best, :3], "probability": float(particles[best, 3]),
                     "dispersion_m": 0.0, "grouped": 0.0, "filtered": np.zeros(0, dtype=np.int64),
-                    "readings": np.zeros(0), "points": np.zeros((0, 2))}
+                    "readings": np.zeros(0), "points": np.zeros((0, 2)), "longer": np.zeros(0, dtype=bool)}
         else:
             last = self.last
         return {
@@ -188,14 +189,15 @@ class Localizer(Participant):
                                        self.filter.tracker),
             "filtered": {"sensors": np.asarray(last["filtered"], dtype=np.int64),
                          "readings_m": np.asarray(last["readings"], dtype=np.float64),
-                         "points": np.asarray(last["points"], dtype=np.float64).reshape(-1, 2)},
+                         "points": np.asarray(last["points"], dtype=np.float64).reshape(-1, 2),
+                         "longer": np.asarray(last["longer"], dtype=bool)},
             "particles": decimate(particles, PARTICLE_ROWS),
             "dropped": int(self.dropped),
         }
 
     # --- checkpoint -----------------------------------------------------------------------------
     def state(self) -> dict[str, Any]:
-        last = None if self.last is None else {k: (np.asarray(v) if k in ("pose", "filtered", "readings", "points")
+        last = None if self.last is None else {k: (np.asarray(v) if k in ("pose", "filtered", "readings", "points", "longer")
                                                    else v) for k, v in self.last.items()}
         return {"impl": self.config.impl, "filter": self.filter.state(), "rng": self.rng.state(),
                 "dropped": self.dropped, "map_version": self.map_version, "map_ops": self.map_ops, "last": last}

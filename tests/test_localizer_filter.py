@@ -134,6 +134,36 @@ def test_kidnapped_robot_is_relocalized():
     assert modes[first_search:].any() == localized[first_search:].any()   # ... until localized again
 
 
+def filter_case(tracking, changes_m):
+    """Three particles at (1.15, 0.68, 90°), 1 cm and 30 cm east of it, all believed at 99 %; the real
+    readings are the first one's simulated readings with {sensor: change_m}. Returns `used` (3, 16)."""
+    mcl = make_filter(3, 1)
+    mcl.tracking = tracking
+    poses = np.array([[1.15, 0.68, math.pi / 2], [1.16, 0.68, math.pi / 2], [1.45, 0.68, math.pi / 2]])
+    real = MODEL.simulate(poses[:1])[0].copy()
+    for sensor, change in changes_m.items():
+        real[sensor] = np.clip(real[sensor] + change, 0.01, 1.0)
+    _, used, simulated = mcl.similarity(real, poses, np.array([0.99, 0.985, 0.90]))
+    return used, real, simulated
+
+
+def test_the_thesis_filter_drops_only_much_shorter_readings_of_particles_above_95_percent():
+    used, real, simulated = filter_case(False, {0: -0.3, 4: +0.3})
+    assert simulated[0, 0] - real[0] > 0.03 + 0.15 * simulated[0, 0]
+    assert not used[0, 0] and used[0, 4]            # shorter: an unmapped obstacle; longer: kept
+    assert used[2].all()                            # 90 %: not selected
+
+
+def test_the_tracking_filter_drops_disagreements_both_ways_near_the_best_at_most_six():
+    used, _, _ = filter_case(True, {0: -0.3, 4: +0.3})
+    assert not used[0, 0] and not used[0, 4] and used[0].sum() == 14   # a missing wall is ignored too
+    assert used[2].all()                            # 90 % is not within 5 % of the best (99 %)
+    used, real, simulated = filter_case(True, {s: -0.05 * (s + 1) for s in range(10)})
+    assert np.count_nonzero(~used[0]) == 6          # ten disagree; the six worst are dropped
+    gap = simulated[0] - real
+    assert set(np.flatnonzero(~used[0])) == set(np.argsort(-gap)[:6])
+
+
 @pytest.mark.parametrize("seed", [4])
 def test_distance_filter_lowers_the_error_with_an_unmapped_obstacle(seed):
     box = np.array([[1.05, 0.7], [1.25, 0.7], [1.25, 0.78], [1.05, 0.78]])   # in corridor_c, not on the map

@@ -53,10 +53,23 @@ def test_known_start_amcl_error_below_5_cm_along_the_whole_path():
 
 
 @pytest.mark.slow
+def test_with_unmapped_changes_the_tracking_filter_keeps_the_known_start():
+    """Dynamic level 3 (two walls moved, three unmapped obstacles; the map is the original), known start:
+    ignoring the sensors that disagree with the map keeps the estimate; without it the pose is lost."""
+    job = {"scenario": "trinity_dynamic3", "seed": 1, "impl": "thesis", "params": {"particles": 500, "init": "known"}}
+    with_filter = run_job(job)["metrics"]
+    assert with_filter["error_all_mean_cm"] < 2.0 and with_filter["error_all_max_cm"] < 10.0
+    assert with_filter["relocalizations"] == 0 and with_filter["cycles_localized"] > 2000
+    assert with_filter["filtered_mean"] > 2
+    thesis_filter = run_job({**job, "params": {**job["params"], "tracking_filter": False}})["metrics"]
+    assert thesis_filter["error_all_mean_cm"] > 5 * with_filter["error_all_mean_cm"]
+
+
+@pytest.mark.slow
 def test_kidnapped_robot_is_relocalized():
     # at tick 700 (leaving corridor_w eastwards) the world carries the robot 0.6 m east and 0.8 m south,
-    # into corridor_e, where its scripted path (shifted alike) stays clear of the walls for 700 ticks
-    errors = errors_of({"scenario": "trinity", "seed": 2, "impl": "thesis", "ticks": 1400,
+    # into corridor_e; relocalizing takes the thesis's Table 7.4 time (500 particles: 288-1664 cycles)
+    errors = errors_of({"scenario": "trinity", "seed": 2, "impl": "thesis", "ticks": 2000,
                         "params": {"particles": 500, "init": "known"},
                         "events": [(700, "teleport_robot", {"pose": [1.6308, 0.4361, 0.2356]})]})
     assert np.median(errors[600:699]) < 0.05
