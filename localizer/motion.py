@@ -46,14 +46,18 @@ def move(particles: np.ndarray, encoders: Mapping[str, float], dt_s: float, kin:
         s = steer * (1.0 + kin.noise_turn * noise[1])
         dtheta = d * detmath.sin(s) / (detmath.cos(s) * kin.wheelbase_m)
         # rear axle = pose - rear_axle_x_m along the heading; the pivot follows the bicycle model
-        rx = particles[:, 0] - kin.rear_axle_x_m * detmath.cos(theta)
-        ry = particles[:, 1] - kin.rear_axle_x_m * detmath.sin(theta)
+        rx, ry = particles[:, 0], particles[:, 1]
+        if kin.rear_axle_x_m:
+            rx = rx - kin.rear_axle_x_m * detmath.cos(theta)
+            ry = ry - kin.rear_axle_x_m * detmath.sin(theta)
         mid = theta + 0.5 * dtheta
         rx = rx + d * detmath.cos(mid)
         ry = ry + d * detmath.sin(mid)
         new_theta = theta + dtheta
-        out[:, 0] = rx + kin.rear_axle_x_m * detmath.cos(new_theta)
-        out[:, 1] = ry + kin.rear_axle_x_m * detmath.sin(new_theta)
+        if kin.rear_axle_x_m:
+            rx = rx + kin.rear_axle_x_m * detmath.cos(new_theta)
+            ry = ry + kin.rear_axle_x_m * detmath.sin(new_theta)
+        out[:, 0], out[:, 1] = rx, ry
     else:
         left = float(encoders["left_mps"]) * dt_s
         right = float(encoders["right_mps"]) * dt_s
