@@ -86,15 +86,16 @@ def test_global_localization_with_1000_particles_succeeds_9_of_10():
     assert len(ok) >= 9
 
 
-def test_same_fingerprint_in_process_and_over_zenoh(tmp_path):
+@pytest.mark.parametrize("init", ["uniform", "known"])          # searching; tracking from the first cycle
+def test_same_fingerprint_in_process_and_over_zenoh(tmp_path, init):
     from bus.launcher import run_zenoh
     for f in TRINITY.iterdir():
         shutil.copy(f, tmp_path / f.name)
     path = tmp_path / "scenario.toml"
-    path.write_text(path.read_text().replace("ticks = 2700", "ticks = 30").replace("particles = 500",
-                                                                                  "particles = 200"))
+    path.write_text(path.read_text().replace("ticks = 2700", "ticks = 30").replace("particles = 500", "particles = 200")
+                    .replace('init = "uniform"', f'init = "{init}"'))
     scenario = load_scenario(path)
     local = run_scenario(scenario)
     remote = run_zenoh(scenario, tmp_path / "run", "loc-zenoh", record=False)
     assert local.ticks == remote.ticks == 30
-    assert local.fingerprint == remote.fingerprint
+    assert local.fingerprint == remote.fingerprint == run_scenario(scenario).fingerprint
