@@ -200,8 +200,9 @@ class ThesisMCL:
         ox, oy = sensor_origins(best_pose[None, :], self.model.layout)
         angle = best_pose[2] + self.model.layout.yaw_rad[filtered]
         hits = readings_m[filtered]
-        points = np.column_stack([ox[0, filtered] + hits * detmath.cos(angle), oy[0, filtered] + hits * detmath.sin(angle)])
-        longer = readings_m[filtered] > simulated[0, filtered]
+        points = np.column_stack([ox[0, filtered] + hits * detmath.cos(angle),
+                                  oy[0, filtered] + hits * detmath.sin(angle)])
+        longer = hits > simulated[0, filtered]
         return Update(best_pose, best_probability, spread, grouped, relocalized, filtered.astype(np.int64),
                       hits, points.reshape(-1, 2), longer)
 

@@ -37,7 +37,8 @@ class Localizer(Participant):
 
     Entries: estimate {x_m, y_m, theta_rad, probability, dispersion_m, grouped, localized, cycles_localized};
     filtered {sensors (k,) int64, readings_m (k,), points (k, 2), longer (k,) bool: the reading was longer
-    than the map predicts, i.e. a mapped wall is missing, rather than shorter, an unmapped obstacle}; particles (≤ 500, 4) x, y, θ, probability;
+    than the map predicts, i.e. a mapped wall is missing, rather than shorter, an unmapped obstacle};
+    particles (≤ 500, 4) x, y, θ, probability;
     dropped: readings and encoder values rejected as malformed or non-finite so far.
 
     Reads functional/map_updates = {"version": int, "ops": [op, ...]}: the full list of edits since the
@@ -197,8 +198,8 @@ class Localizer(Participant):
 
     # --- checkpoint -----------------------------------------------------------------------------
     def state(self) -> dict[str, Any]:
-        last = None if self.last is None else {k: (np.asarray(v) if k in ("pose", "filtered", "readings", "points", "longer")
-                                                   else v) for k, v in self.last.items()}
+        arrays = ("pose", "filtered", "readings", "points", "longer")
+        last = None if self.last is None else {k: (np.asarray(v) if k in arrays else v) for k, v in self.last.items()}
         return {"impl": self.config.impl, "filter": self.filter.state(), "rng": self.rng.state(),
                 "dropped": self.dropped, "map_version": self.map_version, "map_ops": self.map_ops, "last": last}
 
