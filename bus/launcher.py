@@ -19,6 +19,18 @@ STOP_GRACE_S = 10.0
 STACK_FILE = "stack.json"
 
 
+def terminate(process: subprocess.Popen, grace_s: float) -> None:
+    """SIGTERM a process that is still running, and SIGKILL it if it has not left after grace_s."""
+    if process.poll() is not None:
+        return
+    process.terminate()
+    try:
+        process.wait(timeout=grace_s)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+
+
 def _cli(*args: str) -> list[str]:
     return [sys.executable, "-m", "scenarios.cli", *args]
 
@@ -116,12 +128,7 @@ class LocalStack:
                 process.wait()
         router = self.processes.get("router")
         if router is not None:
-            router.terminate()
-            try:
-                router.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                router.kill()
-                router.wait()
+            terminate(router, 5.0)
 
     def failed_roles(self) -> dict[str, int]:
         return {name: p.returncode for name, p in self.processes.items()

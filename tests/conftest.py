@@ -21,6 +21,15 @@ def run_cli(*args: str, env: dict | None = None, timeout: float = 180, cwd: Path
                           env=full_env, timeout=timeout, cwd=cwd or REPO)
 
 
+def run_in_process(out: Path, scenario: str, seed: int, ticks: int) -> tuple[str, bytes]:
+    """`simrob run` in one process into folder `out` -> (fingerprint, run.mcap bytes): the reference a
+    distributed run of the same scenario, seed and ticks must match."""
+    result = run_cli("run", scenario, "--seed", str(seed), "--ticks", str(ticks), "--transport", "inproc",
+                     "--json", "--no-rrd", "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    return last_json(result.stdout)["fingerprint"], (out / f"{scenario}-s{seed}" / "run.mcap").read_bytes()
+
+
 def last_json(stdout: str) -> dict:
     """The JSON object on the last line of a command's output."""
     return json.loads(stdout.strip().splitlines()[-1])

@@ -19,7 +19,7 @@ import pytest
 import yaml
 
 from scenarios.loader import load_scenario
-from tests.conftest import REPO, last_json, run_cli
+from tests.conftest import REPO, last_json, run_in_process
 
 IMAGE = "simrob:latest"
 SCENARIO, SEED, TICKS = "trinity", 2, 2000
@@ -122,11 +122,7 @@ def image() -> str:
 @pytest.fixture(scope="module")
 def host_run(tmp_path_factory) -> tuple[str, bytes]:
     """(fingerprint, run.mcap bytes) of the same run in one process on the host."""
-    out = tmp_path_factory.mktemp("host-runs")
-    result = run_cli("run", SCENARIO, "--seed", str(SEED), "--ticks", str(TICKS), "--transport", "inproc",
-                     "--json", "--no-rrd", "--out", str(out))
-    assert result.returncode == 0, result.stderr
-    return last_json(result.stdout)["fingerprint"], (out / RUN_ID / "run.mcap").read_bytes()
+    return run_in_process(tmp_path_factory.mktemp("host-runs"), SCENARIO, SEED, TICKS)
 
 
 def _docker_run(network: str, mounts: dict, *args: str) -> subprocess.CompletedProcess:

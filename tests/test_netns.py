@@ -18,8 +18,9 @@ from pathlib import Path
 
 import pytest
 
+from bus.launcher import terminate
 from scenarios.loader import load_scenario
-from tests.conftest import REPO, last_json, run_cli
+from tests.conftest import REPO, last_json, run_in_process
 
 pytestmark = [pytest.mark.netns, pytest.mark.timeout(300)]
 
@@ -116,11 +117,7 @@ def hosts():
 @pytest.fixture(scope="module")
 def host_run(tmp_path_factory) -> tuple[str, bytes]:
     """(fingerprint, run.mcap bytes) of the same run in one process."""
-    out = tmp_path_factory.mktemp("inproc")
-    result = run_cli("run", SCENARIO, "--seed", str(SEED), "--ticks", str(TICKS), "--transport", "inproc",
-                     "--json", "--no-rrd", "--out", str(out))
-    assert result.returncode == 0, result.stderr
-    return last_json(result.stdout)["fingerprint"], (out / RUN_ID / "run.mcap").read_bytes()
+    return run_in_process(tmp_path_factory.mktemp("inproc"), SCENARIO, SEED, TICKS)
 
 
 def _make_secrets(folder: Path) -> None:
@@ -131,13 +128,7 @@ def _make_secrets(folder: Path) -> None:
 
 def _stop(processes) -> None:
     for process in processes:
-        if process.poll() is None:
-            process.terminate()
-            try:
-                process.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
+        terminate(process, 10.0)
 
 
 def _wait_for_line(log: Path, text: str, process: subprocess.Popen, timeout_s: float) -> None:
