@@ -112,6 +112,12 @@ services:
     command: localizer
     volumes: [{type: bind, source: "${SECRETS_DIR:-./secrets}/localizer", target: /run/secrets/credentials, read_only: true}]
 
+  # Publishes the scenario's [[events]] and the operator's (`simrob goal`, `simrob edit`).
+  director:
+    <<: *role
+    command: director
+    volumes: [{type: bind, source: "${SECRETS_DIR:-./secrets}/director", target: /run/secrets/credentials, read_only: true}]
+
 networks:
   control:
   roles:

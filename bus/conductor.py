@@ -16,6 +16,7 @@ from bus.messages import Done, Grant
 from bus.transport import Transport
 
 RECORDER = "recorder"
+DIRECTOR = "director"  # the role that publishes scheduled and operator events
 STALL_REPORT_S = 5.0  # say which roles hold a tick up once it has been open this long
 log = logging.getLogger("simrob.conductor")
 REGRANT_S = 1.0  # re-send an unanswered grant this often (a lost message must not stall the run)
@@ -43,13 +44,17 @@ class Conductor:
     required: every role that must be alive (the recorder too, when one records). Roles say hello with
     their first wanted tick and wake-on keys; after each step their done names the next tick they want.
     A required role that vanishes pauses the run; `missing_timeout_s` later the run aborts with an error.
+    The operator's events (`P/ctl/event`) go to the director with the next tick granted (`Grant.inject`)
+    and are announced on `P/ctl/operator`, so that the recorder keeps them and a replay repeats them.
     """
 
     def __init__(self, keys: RunKeys, transport: Transport, required: list[str], end_tick: int, dt_s: float,
                  missing_timeout_s: float = 30.0, on_finish: Callable[[RunSummary], None] | None = None,
-                 on_tick: Callable[[int, Grant], None] | None = None, state_path: Path | None = None):
+                 on_tick: Callable[[int, Grant], None] | None = None, state_path: Path | None = None,
+                 injections: list[tuple[int, list[dict]]] | None = None):
         """state_path: a file the conductor saves its state to at every grant; a conductor started on an
-        existing one resumes the run where the previous one stopped (crash recovery)."""
+        existing one resumes the run where the previous one stopped (crash recovery). injections: operator
+        events to hand the director at given ticks, `[(tick, [event, ...])]` (a replay's recorded ones)."""
         self.keys, self.transport, self.required = keys, transport, sorted(required)
         self.state_path = state_path
         self.end_tick, self.dt_ns = end_tick, round(dt_s * 1e9)
@@ -81,6 +86,11 @@ class Conductor:
         self.vanished: set[str] = set()
         self.instances: dict[str, str] = {}    # role -> the instance id that holds it
         self.last_progress = time.monotonic()
+        self.injections: dict[int, list[dict]] = {}  # tick -> operator events for the director (replay)
+        for tick, events in injections or []:
+            self.injections.setdefault(int(tick), []).extend(events)
+        self.operator_requests: list[dict] = []      # {nonce, events} received, for the next grant
+        self.operator_done: dict[str, bytes] = {}    # nonce -> its announcement (a re-sent request gets it again)
 
     # -- wiring -----------------------------------------------------------------------------------------------
     # -- crash recovery -------------------------------------------------------------------------------------------
@@ -122,6 +132,7 @@ class Conductor:
         t.serve(f"{self.keys.prefix}/state/**", self._serve_checkpoints)
         t.watch_alive(self.keys.alive_all, self._on_alive)
         t.subscribe(self.keys.ctl("swap/*"), self._on_swap_request)
+        t.subscribe(self.keys.ctl("event"), self._on_operator_request)
         self.missing_since = time.monotonic()
         self._roll_call()
         if resumed:
@@ -201,6 +212,50 @@ class Conductor:
         self.swaps.append(record)
         self.transport.put(self.keys.ctl("swapped"), encode_value({k: record[k] for k in ("role", "impl", "tick")}))
         self._grant_next(prev=self.grant.prev, manifest=self.grant.manifest)
+
+    # -- operator events ---------------------------------------------------------------------------------------
+    def _on_operator_request(self, _keyexpr: str, payload: bytes) -> None:
+        """`{nonce, events: [{action, ...}]}` from `simrob goal` / `simrob edit`: refused with a reason on
+        `P/ctl/operator_refused` when malformed or when the run has no director to publish it."""
+        try:
+            request = decode_value(bytes(payload))
+            nonce, events = request["nonce"], request["events"]
+        except (CodecError, KeyError, TypeError):
+            self.dropped += 1
+            return
+        if not isinstance(nonce, str) or not isinstance(events, list) or not events or not all(
+                isinstance(e, dict) and isinstance(e.get("action"), str) for e in events):
+            self.dropped += 1
+            self._refuse_operator(nonce if isinstance(nonce, str) else "", "events must be a non-empty list of "
+                                  "{action, ...} maps")
+            return
+        if nonce in self.operator_done:
+            self.transport.put(self.keys.ctl("operator"), self.operator_done[nonce])
+            return
+        if any(request["nonce"] == nonce for request in self.operator_requests):
+            return
+        if DIRECTOR not in self.required:
+            self._refuse_operator(nonce, "this run has no director role to publish events")
+            return
+        if self.finished or (self.grant is not None and self.grant.final):
+            self._refuse_operator(nonce, "the run has ended")
+            return
+        self.operator_requests.append({"nonce": nonce, "events": events})
+
+    def _refuse_operator(self, nonce: str, reason: str) -> None:
+        self.transport.put(self.keys.ctl("operator_refused"), encode_value({"nonce": nonce, "reason": reason}))
+
+    def _take_injections(self, tick: int) -> list[dict]:
+        """The operator events the director publishes at `tick`: scheduled ones, then those received."""
+        events = self.injections.pop(tick, [])
+        for request in self.operator_requests:
+            events.extend(request["events"])
+            announcement = encode_value({"role": DIRECTOR, "tick": tick, "nonce": request["nonce"],
+                                         "events": request["events"]})
+            self.operator_done[request["nonce"]] = announcement
+            self.transport.put(self.keys.ctl("operator"), announcement)
+        self.operator_requests = []
+        return events
 
     # -- presence -----------------------------------------------------------------------------------------------
     def _on_alive(self, keyexpr: str, alive: bool) -> None:
@@ -363,6 +418,7 @@ class Conductor:
 
     def _grant_next(self, prev: int, manifest: dict[str, int]) -> None:
         wanted = [t for t in self.next_due.values() if t is not None and t < self.end_tick]
+        wanted += [t for t in self.injections if prev < t < self.end_tick]
         recorder = [RECORDER] if RECORDER in self.required and prev >= 0 else []
         tick = min(wanted) if wanted else None
         swap = self._due_swap(tick) if tick is not None and self.swapping is None else None
@@ -372,10 +428,15 @@ class Conductor:
             self._begin_swap(swap, tick)
             return
         if tick is not None:
-            due = sorted({r for r, t in self.next_due.items() if t == tick} | set(recorder))
+            events = self._take_injections(tick) if DIRECTOR in self.required else []
+            due = sorted({r for r, t in self.next_due.items() if t == tick} | set(recorder)
+                         | ({DIRECTOR} if events else set()))
             self.grant = Grant(tick, tick * self.dt_ns, tuple(due), prev, manifest, dict(self.latest),
-                               self.fingerprint)
+                               self.fingerprint, inject={DIRECTOR: events} if events else {})
         else:
+            for request in self.operator_requests:
+                self._refuse_operator(request["nonce"], "the run has ended")
+            self.operator_requests = []
             self.grant = Grant(self.end_tick, self.end_tick * self.dt_ns, tuple(recorder), prev, manifest,
                                dict(self.latest), self.fingerprint, final=True)
         self.done = {}

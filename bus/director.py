@@ -16,7 +16,9 @@ def _plain(value: Any) -> Any:
 
 
 class Director(Participant):
-    """Due exactly at the ticks of the scenario's `[[events]]`; writes `events` = [{action, ...fields}]."""
+    """Due exactly at the ticks of the scenario's `[[events]]` and at the ticks the conductor hands it the
+    operator's events (`simrob goal`, `simrob edit`); writes `events` = [{action, ...fields}], the
+    scheduled ones first."""
 
     role = "director"
     period = None
@@ -35,4 +37,4 @@ class Director(Participant):
         return later[0] if later else None
 
     def step(self, tick: int, bb) -> dict[str, Any]:
-        return {"events": self.by_tick.get(tick, [])}
+        return {"events": self.by_tick.get(tick, []) + [_plain(event) for event in bb.injected]}

@@ -69,10 +69,11 @@ class ObserverSink:
 def run_scenario(scenario: Scenario, observer: Observer | None = None, sinks: list[TickSink] | None = None,
                  run_id: str = "inproc", impl_overrides: dict[str, str] | None = None,
                  on_tick: Callable[[int, Any], None] | None = None, hub: InprocHub | None = None,
-                 swaps: list[Swap] | None = None) -> RunResult:
+                 swaps: list[Swap] | None = None, injections: list[tuple[int, list[dict]]] | None = None) -> RunResult:
     """Run `scenario` to its end in this process. `observer(tick, writes)` sees every tick's decoded writes;
     `sinks` (e.g. an MCAP writer) get every tick as it closes; `hub` lets a test put on the bus too;
-    `swaps` hot-swap roles at tick boundaries, as `simrob swap` does in a distributed run.
+    `swaps` hot-swap roles at tick boundaries, as `simrob swap` does in a distributed run; `injections`
+    hand the director operator events at given ticks, `[(tick, [event, ...])]`, as `simrob goal` does.
     Raises SimulationError when the run fails."""
     hub = hub or InprocHub()
     keys = RunKeys(run_id)
@@ -80,7 +81,7 @@ def run_scenario(scenario: Scenario, observer: Observer | None = None, sinks: li
     required = list(scenario.role_names) + ([RECORDER] if all_sinks else [])
     summaries: list[RunSummary] = []
     conductor = Conductor(keys, hub.transport(), required, scenario.ticks, scenario.dt_s, missing_timeout_s=0.0,
-                          on_finish=summaries.append, on_tick=on_tick)
+                          on_finish=summaries.append, on_tick=on_tick, injections=injections)
     overrides = impl_overrides or {}
     swapped = {swap.role for swap in swaps or []}
     nodes = [make_node(scenario, role, keys, hub.transport(), impl=overrides.get(role),

@@ -34,7 +34,9 @@ def _seq_map(obj: dict, name: str) -> dict[str, int]:
 class Grant:
     """Tick `tick` is granted to `due`; `manifest` = writes of tick `prev`; `latest` = newest seq of every key.
 
-    `fingerprint` is the chain value after tick `prev`; `final` marks the closing grant after the last tick.
+    `fingerprint` is the chain value after tick `prev`; `final` marks the closing grant after the last tick;
+    `inject` hands a role inputs from outside the run for this tick: `{"director": [event, ...]}` carries
+    the operator's actions (`simrob goal`, `simrob edit`), which the director publishes at this tick.
     """
 
     tick: int
@@ -45,11 +47,12 @@ class Grant:
     latest: dict[str, int]
     fingerprint: bytes
     final: bool = False
+    inject: dict[str, list] = field(default_factory=dict)
 
     def encode(self) -> bytes:
         return encode_value({"tick": self.tick, "sim_ns": self.sim_ns, "due": list(self.due), "prev": self.prev,
                              "manifest": self.manifest, "latest": self.latest, "fingerprint": self.fingerprint,
-                             "final": self.final})
+                             "final": self.final, "inject": self.inject})
 
     @staticmethod
     def decode(data: bytes) -> "Grant":
@@ -59,8 +62,12 @@ class Grant:
         fp = obj.get("fingerprint")
         if not isinstance(fp, bytes) or not isinstance(obj.get("final"), bool):
             raise CodecError("grant fields fingerprint (bytes) and final (bool) are required")
+        inject = obj.get("inject", {})
+        if not isinstance(inject, dict) or not all(isinstance(v, list) for v in inject.values()):
+            raise CodecError("field 'inject' must map roles to lists")
         return Grant(_int(obj, "tick", 0), _int(obj, "sim_ns", 0), tuple(_str_list(obj, "due")),
-                     _int(obj, "prev", -1), _seq_map(obj, "manifest"), _seq_map(obj, "latest"), fp, obj["final"])
+                     _int(obj, "prev", -1), _seq_map(obj, "manifest"), _seq_map(obj, "latest"), fp, obj["final"],
+                     inject)
 
 
 @dataclass(frozen=True)

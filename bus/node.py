@@ -302,7 +302,7 @@ class Node:
 
     def _snapshot(self, grant: Grant) -> Snapshot:
         entries = {k: self.replica.entry(k, grant.latest[k]) for k in self.reads if k in grant.latest}
-        return Snapshot(self.role, grant.tick, frozenset(self.reads), entries)
+        return Snapshot(self.role, grant.tick, frozenset(self.reads), entries, tuple(grant.inject.get(self.role, ())))
 
     def _step(self, grant: Grant) -> None:
         tick = grant.tick

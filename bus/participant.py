@@ -1,7 +1,7 @@
 """The participant API a role author writes against: no I/O, no wall clock, no global state (DESIGN §5)."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Mapping
 
 from bus.errors import SimulationError
@@ -82,14 +82,15 @@ class Entry:
 class Snapshot:
     """A read-only view of the blackboard as of the end of the previous tick (Jacobi semantics).
 
-    Reading a key the role did not declare in `reads` is a SimulationError.
+    Reading a key the role did not declare in `reads` is a SimulationError. `injected` holds what the
+    conductor handed this role from outside the run for this tick (the director: the operator's events).
     """
 
     role: str
     tick: int
     declared: frozenset[str]
     entries: Mapping[str, Entry]
-    _empty: dict = field(default_factory=dict, repr=False)
+    injected: tuple = ()
 
     def _check(self, key: str) -> None:
         if key not in self.declared:

@@ -56,6 +56,7 @@ class RecordNode:
         t.subscribe(self.keys.ctl("roll_call"), lambda _k, _p: self._announce())
         t.subscribe(self.keys.ctl("swapped"), lambda k, p: self._on_event("swap", p))
         t.subscribe(self.keys.ctl("fault"), lambda k, p: self._on_event("fault", p))
+        t.subscribe(self.keys.ctl("operator"), lambda k, p: self._on_event("operator", p))
         if self.checkpoints:
             t.query(self.keys.state(RECORDER), self._on_checkpoint)
         else:
@@ -90,7 +91,8 @@ class RecordNode:
         self.transport.put(self.keys.done(RECORDER), hello.encode())
 
     def _on_event(self, kind: str, payload: bytes) -> None:
-        """A hot-swap or a fault the conductor announced: recorded just before the tick it names."""
+        """A hot-swap, a fault or an operator's events the conductor announced: recorded just before the tick
+        it names."""
         try:
             event = decode_value(bytes(payload))
             tick = int(event["tick"])

@@ -13,8 +13,8 @@ SEGMENT_METADATA = "simrob.segment"
 SUMMARY_METADATA = "simrob.summary"
 GRANT_TOPIC = "clock/grant"
 FINGERPRINT_TOPIC = "clock/fingerprint"
-EVENT_TOPICS = {"swap": "events/swap", "fault": "events/fault"}
-FIXED_TOPICS = (GRANT_TOPIC, FINGERPRINT_TOPIC, EVENT_TOPICS["swap"], EVENT_TOPICS["fault"])
+EVENT_TOPICS = {"swap": "events/swap", "fault": "events/fault", "operator": "events/operator"}
+FIXED_TOPICS = (GRANT_TOPIC, FINGERPRINT_TOPIC, *EVENT_TOPICS.values())
 SIDECAR = "run.json"
 _SEGMENT = re.compile(r"^run(?:\.(\d{3,}))?\.mcap$")
 

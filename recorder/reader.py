@@ -320,7 +320,7 @@ class RunReader:
                     yield record.tick, record.sim_ns, Envelope.decode(data).v
 
     def events(self) -> list[EventRecord]:
-        """Swap and fault events in recorded order, each once across segments."""
+        """Swap, fault and operator events in recorded order, each once across segments."""
         found, seen = [], set()
         for segment in self._segments:
             for item in segment.items():

@@ -12,6 +12,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from bus.codec import Envelope, decode_value
+from bus.conductor import DIRECTOR
 from recorder.errors import RecordingError
 from recorder.playback import IMPL as PLAYBACK_IMPL
 from recorder.reader import RunReader, TickRecord
@@ -195,6 +196,14 @@ def recorded_swaps(reader: RunReader, live_roles: tuple[str, ...], last_tick: in
             if e.kind == "swap" and e.payload.get("role") in live_roles and e.tick <= last_tick]
 
 
+def recorded_injections(reader: RunReader, live_roles: tuple[str, ...], last_tick: int) -> list:
+    """The operator's events in the recording, to hand a live director again at the same ticks."""
+    if DIRECTOR not in live_roles:
+        return []  # a played director repeats its recorded output, operator events included
+    return [(e.tick, list(e.payload["events"])) for e in reader.events()
+            if e.kind == "operator" and e.tick <= last_tick]
+
+
 def replay(recording: str | Path, live: list[str] | None = None, until: int | None = None,
            impl_overrides: dict[str, str] | None = None, workdir: Path | None = None) -> ReplayResult:
     """Re-run a recording: roles in `live` (default: all) run their current code (or `impl_overrides[role]`,
@@ -232,7 +241,8 @@ def replay(recording: str | Path, live: list[str] | None = None, until: int | No
         resim = replace(scenario, roles=specs, ticks=last + 1, seed=reader.metadata["seed"])
         comparer = _Comparer(reader.ticks(), last)
         run = run_scenario(resim, sinks=[comparer], run_id=reader.metadata["run_id"], impl_overrides=overrides,
-                           swaps=recorded_swaps(reader, live_roles, last))
+                           swaps=recorded_swaps(reader, live_roles, last),
+                           injections=recorded_injections(reader, live_roles, last))
         comparer.finish()
     replayed_last = comparer.replayed_last
     recorded_fp = reader.fingerprint_at(last)

@@ -204,7 +204,7 @@ class RunWriter:
         self.last_tick = tick if self.last_tick is None else max(self.last_tick, tick)
 
     def write_event(self, kind: str, tick: int, sim_ns: int, payload: dict) -> None:
-        """A swap or fault event at `tick` (payload: a canonical-encodable dict)."""
+        """A swap, fault or operator event at `tick` (payload: a canonical-encodable dict)."""
         self._check_open()
         if kind not in EVENT_TOPICS:
             raise ValueError(f"event kind {kind!r} is not one of {sorted(EVENT_TOPICS)}")

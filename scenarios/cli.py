@@ -169,11 +169,10 @@ def cmd_node(args) -> int:
     return EXIT_OK
 
 
-def cmd_swap(args) -> int:
-    """Become the new instance of ROLE in a running run; it takes over at a tick boundary and runs on."""
-    import uuid
+def _join_run(args) -> tuple["Scenario", str, Path | None, str]:  # noqa: F821
+    """The scenario, router endpoint, credentials file and run id of a running run: from --run (a `simrob
+    run` on this machine: runs/<id>/stack.json) or from --connect, --scenario and --credentials."""
     from bus.launcher import STACK_FILE
-    from bus.process import run_role
     from scenarios.loader import load_scenario
 
     if args.run:
@@ -183,19 +182,36 @@ def cmd_swap(args) -> int:
         except (OSError, ValueError) as exc:
             raise ScenarioError(str(stack_file), "run", f"no running run {args.run!r} here ({exc})",
                                 "give --run RUN_ID of a `simrob run` in progress, or --connect/--scenario") from exc
-        endpoint, credentials, run_id = stack["endpoint"], stack["credentials"], stack["run_id"]
         scenario = load_scenario(stack["scenario"]).with_overrides(seed=stack["seed"], ticks=stack["ticks"])
-    else:
-        if not (args.connect and args.scenario):
-            raise ScenarioError("simrob swap", "--run", "say which run to join",
-                                "give --run RUN_ID, or --connect ENDPOINT --scenario S [--credentials F]")
-        scenario = _scenario(args)
-        endpoint, credentials = args.connect, args.credentials
-        run_id = args.run_id or default_run_id(scenario)
+        return scenario, stack["endpoint"], Path(stack["credentials"]), stack["run_id"]
+    if not (args.connect and args.scenario):
+        raise ScenarioError(f"simrob {args.command}", "--run", "say which run to join",
+                            "give --run RUN_ID, or --connect ENDPOINT --scenario S [--credentials F]")
+    scenario = _scenario(args)
+    credentials = Path(args.credentials) if args.credentials else None
+    return scenario, args.connect, credentials, args.run_id or default_run_id(scenario)
+
+
+def cmd_swap(args) -> int:
+    """Become the new instance of ROLE in a running run; it takes over at a tick boundary and runs on."""
+    import uuid
+    from bus.process import run_role
+
+    scenario, endpoint, credentials, run_id = _join_run(args)
     takeover = {"nonce": uuid.uuid4().hex, "at_tick": args.at_tick}
-    steps = run_role(scenario, args.role, endpoint, run_id, Path(credentials) if credentials else None,
-                     impl=args.impl, takeover=takeover)
+    steps = run_role(scenario, args.role, endpoint, run_id, credentials, impl=args.impl, takeover=takeover)
     print(json.dumps({"role": args.role, "impl": args.impl, "steps": steps}))
+    return EXIT_OK
+
+
+def cmd_operator(args) -> int:
+    """`simrob goal` / `simrob edit`: one director event into a running run, at the next tick boundary."""
+    from scenarios.operator import edit_event, goal_event, send_events
+
+    event = goal_event(args.x, args.y) if args.command == "goal" else edit_event(args.action, args)
+    scenario, endpoint, credentials, run_id = _join_run(args)
+    tick = send_events(scenario, endpoint, run_id, credentials, [event])
+    print(json.dumps({"run_id": run_id, "tick": tick, "event": event}))
     return EXIT_OK
 
 
@@ -277,6 +293,18 @@ def _add_scenario_options(p: argparse.ArgumentParser, positional: bool) -> None:
     p.add_argument("--run-id", help="the run's id (default: <scenario>-s<seed>)")
 
 
+def _add_join_options(p: argparse.ArgumentParser) -> None:
+    """How a command finds a running run (see `_join_run`)."""
+    p.add_argument("--run", help="the run id of a `simrob run` on this machine (reads runs/<id>/stack.json)")
+    p.add_argument("--out", default="runs", help="folder of run folders (default: runs)")
+    p.add_argument("--connect", help="or: the router's endpoint")
+    p.add_argument("--credentials", help="with --connect: the credentials file (the operator's, for goal/edit)")
+    p.add_argument("--scenario", help="with --connect: the run's scenario")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--ticks", type=int)
+    p.add_argument("--run-id")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="simrob", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -314,15 +342,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("role")
     p.add_argument("--impl", help="another implementation module:Class (default: the scenario's own)")
     p.add_argument("--at-tick", type=int, help="take over just before this tick (default: the next boundary)")
-    p.add_argument("--run", help="the run id of a `simrob run` on this machine (reads runs/<id>/stack.json)")
-    p.add_argument("--out", default="runs", help="folder of run folders (default: runs)")
-    p.add_argument("--connect", help="or: the router's endpoint")
-    p.add_argument("--credentials", help="with --connect: the credentials file")
-    p.add_argument("--scenario", help="with --connect: the run's scenario")
-    p.add_argument("--seed", type=int)
-    p.add_argument("--ticks", type=int)
-    p.add_argument("--run-id")
+    _add_join_options(p)
     p.set_defaults(func=cmd_swap)
+
+    p = sub.add_parser("goal", help="give a running run's functional layer a goal (after the ones it has)")
+    p.add_argument("x", type=float, help="x_m in the map frame")
+    p.add_argument("y", type=float, help="y_m in the map frame")
+    _add_join_options(p)
+    p.set_defaults(func=cmd_operator)
+
+    p = sub.add_parser("edit", help="edit a running run's world at the next tick boundary")
+    edits = p.add_subparsers(dest="action", required=True)
+    e = edits.add_parser("add-object", help="a box or a cylinder")
+    e.add_argument("name")
+    e.add_argument("--shape", choices=("box", "cylinder"), default="box")
+    e.add_argument("--size", type=float, nargs=3, metavar=("X_M", "Y_M", "Z_M"), default=(0.1, 0.1, 0.2))
+    e.add_argument("--radius", type=float, default=0.05, help="cylinder radius_m")
+    e.add_argument("--height", type=float, default=0.2, help="cylinder height_m")
+    e.add_argument("--pose", type=float, nargs=3, metavar=("X_M", "Y_M", "THETA_RAD"), required=True)
+    e = edits.add_parser("move-object", help="an object (a plan wall: by a displacement)")
+    e.add_argument("name")
+    e.add_argument("--pose", type=float, nargs=3, metavar=("X_M", "Y_M", "THETA_RAD"), required=True)
+    e = edits.add_parser("remove-object", help="an object, a plan wall or a mover")
+    e.add_argument("name")
+    e = edits.add_parser("teleport", help="the robot (the kidnapped robot)")
+    e.add_argument("pose", type=float, nargs=3, metavar="POSE", help="x_m y_m theta_rad")
+    e = edits.add_parser("set-door", help="open or close a door of the topology")
+    e.add_argument("name")
+    e.add_argument("state", choices=("open", "closed"))
+    for e in edits.choices.values():
+        _add_join_options(e)
+    p.set_defaults(func=cmd_operator)
 
     p = sub.add_parser("router", help="a Zenoh router with the run's access control")
     _add_scenario_options(p, positional=False)

@@ -16,7 +16,7 @@ from scenarios.model import Event, RoleSpec, Scenario
 SCENARIOS_DIR = Path(__file__).resolve().parent
 _RUN_FIELDS = {"name": str, "seed": int, "dt_s": float, "ticks": int, "description": str}
 _ROLE_RESERVED = {"impl", "period"}
-DIRECTOR_IMPL = "bus.director:Director"  # added when a scenario has [[events]] and no director role
+DIRECTOR_IMPL = "bus.director:Director"  # added when a scenario has [[events]] or a role reads director/events
 
 
 def _freeze(value: Any) -> Any:
@@ -159,7 +159,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     run = _parse_run(file, data.get("run"))
     roles = _parse_roles(file, data.get("roles"))
     events = _parse_events(file, data.get("events"), run["dt_s"])
-    if events and all(spec.name != "director" for spec, _ in roles):
+    wants_events = events or any("director/events" in getattr(cls, "reads", ()) for _, cls in roles)
+    if wants_events and all(spec.name != "director" for spec, _ in roles):
         roles.append((RoleSpec("director", DIRECTOR_IMPL), import_impl(DIRECTOR_IMPL, file, "roles.director")))
     sections = {k: _freeze(v) for k, v in data.items() if k not in {"run", "roles", "events"}}
     scenario = Scenario(path=path, name=run["name"], seed=run["seed"], dt_s=run["dt_s"], ticks=run["ticks"],

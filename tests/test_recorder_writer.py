@@ -71,8 +71,8 @@ def test_file_passes_mcap_reader_with_crc_validation(tmp_path, scenario):
     assert summary.statistics.chunk_count == 20  # one chunk per flushed tick
     assert all(c.message_encoding == "msgpack" for c in summary.channels.values())
     topics = [c.topic for c in summary.channels.values()]
-    assert topics[:4] == ["clock/grant", "clock/fingerprint", "events/swap", "events/fault"]
-    assert set(topics[4:]) == {"world/truth", "world/ranges", "localizer/estimate", "localizer/particles"}
+    assert topics[:5] == ["clock/grant", "clock/fingerprint", "events/swap", "events/fault", "events/operator"]
+    assert set(topics[5:]) == {"world/truth", "world/ranges", "localizer/estimate", "localizer/particles"}
     assert all(m.log_time == m.publish_time == expected[m.sequence].sim_ns for _, _, m in messages)
     grants = [m for _, c, m in messages if c.topic == "clock/grant"]
     assert [m.data for m in grants] == [t.grant for t in expected]
