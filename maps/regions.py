@@ -62,3 +62,38 @@ class Regions:
         gx, gy = np.meshgrid(xs, ys, indexing="ij")
         poly = self.region(region_id).polygon
         return shapely.intersects_xy(poly, gx.ravel(), gy.ravel())
+
+
+class RegionRaster:
+    """The regions on a grid of cell centres xs (nx,), ys (ny,): each region's cells as a bounding-box slice
+    and a boolean mask of that box (a centre on the outline counts as inside)."""
+
+    def __init__(self, regions: Regions, xs: np.ndarray, ys: np.ndarray):
+        self.ids = regions.ids
+        self.shape = (xs.size, ys.size)
+        self._boxes: dict[int, tuple[slice, slice, np.ndarray]] = {}
+        for region in regions.regions:
+            pts = region.points_m
+            sx = slice(int(np.searchsorted(xs, pts[:, 0].min())), int(np.searchsorted(xs, pts[:, 0].max(), "right")))
+            sy = slice(int(np.searchsorted(ys, pts[:, 1].min())), int(np.searchsorted(ys, pts[:, 1].max(), "right")))
+            gx, gy = np.meshgrid(xs[sx], ys[sy], indexing="ij")
+            inside = shapely.intersects_xy(region.polygon, gx.ravel(), gy.ravel()).reshape(gx.shape)
+            self._boxes[region.id] = (sx, sy, inside)
+        self.covered = self.mask(self.ids)
+
+    def mask(self, ids) -> np.ndarray:
+        """(nx, ny) bool: the cells of any of the regions `ids`."""
+        out = np.zeros(self.shape, dtype=bool)
+        for region_id in ids:
+            sx, sy, inside = self._boxes[region_id]
+            out[sx, sy] |= inside
+        return out
+
+    def regions_at(self, ix: int, iy: int) -> tuple[int, ...]:
+        """Ids (file order) of the regions holding cell (ix, iy)'s centre."""
+        out = []
+        for region_id in self.ids:
+            sx, sy, inside = self._boxes[region_id]
+            if sx.start <= ix < sx.stop and sy.start <= iy < sy.stop and inside[ix - sx.start, iy - sy.start]:
+                out.append(region_id)
+        return tuple(out)

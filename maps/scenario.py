@@ -109,4 +109,10 @@ def load_maps(scenario: Any, section: Mapping[str, Any] | None = None) -> MapSet
         if missing:
             raise ScenarioError(file, "maps.topology", f"regions {missing} of the topology have no outline",
                                 "draw them in the regions DXF")
+        extra = sorted(set(regions.ids) - set(n.id for n in topology.nodes))
+        if extra:
+            raise ScenarioError(str(scenario.resolve(maps["regions"])), "maps.regions",
+                                f"regions {extra} of the regions DXF are not in the topology",
+                                "add a 'region <id> <type> <state> <name>' line and an adjacency row for each, "
+                                "or delete the outlines")
     return MapSet(plan, regions, topology)

@@ -1,8 +1,11 @@
 """The topological graph of a map: region nodes (type, state, name) and their adjacency."""
 from __future__ import annotations
 
+import heapq
+import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Mapping
 
 from bus.errors import ScenarioError
 
@@ -92,3 +95,54 @@ def load_topology(path: Path) -> Topology:
             if v and i < j:
                 edges.append((min(ids[i], ids[j]), max(ids[i], ids[j])))
     return Topology(tuple(nodes), tuple(sorted(edges)))
+
+
+class RegionGraph:
+    """The topology as a weighted graph for the pre-plan: an edge costs the distance (m) between the two
+    regions' centroids; heavy furniture and closed doors cannot be passed."""
+
+    def __init__(self, topology: Topology, centres_m: Mapping[int, tuple[float, float]]):
+        self.topology = topology
+        self.centres_m = {k: (float(v[0]), float(v[1])) for k, v in centres_m.items()}
+        self.doors = {n.name: n.id for n in topology.nodes if n.type == "door"}
+
+    def initial_door_states(self) -> dict[str, str]:
+        """Door name -> 'open' | 'closed', as the topology file gives them ('-' counts as open)."""
+        return {n.name: ("closed" if n.state == "closed" else "open") for n in self.topology.nodes if n.type == "door"}
+
+    def blocked(self, door_states: Mapping[str, str]) -> frozenset[int]:
+        """Ids of the regions that cannot be passed: heavy furniture and the doors closed in door_states."""
+        return frozenset(n.id for n in self.topology.nodes if n.type == "heavy_furniture"
+                         or (n.type == "door" and door_states.get(n.name) == "closed"))
+
+    def route(self, start: int, goal: int, blocked: frozenset[int]) -> tuple[int, ...] | None:
+        """Dijkstra from region `start` to region `goal` (ties broken by region id); None when no route.
+
+        The start and goal regions themselves are always allowed."""
+        if start == goal:
+            return (start,)
+        best = {start: 0.0}
+        previous: dict[int, int] = {}
+        heap = [(0.0, start)]
+        done: set[int] = set()
+        while heap:
+            cost, node = heapq.heappop(heap)
+            if node in done:
+                continue
+            if node == goal:
+                path = [goal]
+                while path[-1] != start:
+                    path.append(previous[path[-1]])
+                return tuple(reversed(path))
+            done.add(node)
+            ax, ay = self.centres_m[node]
+            for other in self.topology.neighbours(node):
+                if other in done or (other in blocked and other != goal):
+                    continue
+                bx, by = self.centres_m[other]
+                step = math.sqrt((bx - ax) * (bx - ax) + (by - ay) * (by - ay))
+                if cost + step < best.get(other, math.inf):
+                    best[other] = cost + step
+                    previous[other] = node
+                    heapq.heappush(heap, (cost + step, other))
+        return None
