@@ -10,7 +10,8 @@ from bus.errors import ScenarioError
 from scenarios.robot import Fields, parse_pose
 
 SHAPES = ("box", "cylinder", "polygon", "mesh")
-WORLD_ACTIONS = ("add_object", "remove_object", "move_object", "teleport_robot")
+WORLD_ACTIONS = ("add_object", "remove_object", "move_object", "teleport_robot", "set_door")
+DOOR_STATES = ("open", "closed")
 _WORLD_FIELDS = {"plan", "map_yaml", "mesh", "wall_height_m", "wall_thickness_m", "furniture_height_m",
                  "objects", "movers"}
 _OBJECT_FIELDS = {"name", "shape", "size_m", "radius_m", "height_m", "points", "file", "pose"}
@@ -168,7 +169,8 @@ def parse_edit(file: str, field: str, event: Mapping[str, Any], directory: Path)
     action = event.get("action")
     if action == "add_object":
         return {"action": action, "object": parse_object(file, field, event, directory, frozenset({"action"}))}
-    allowed = {"remove_object": {"name"}, "move_object": {"name", "pose"}, "teleport_robot": {"pose"}}[action]
+    allowed = {"remove_object": {"name"}, "move_object": {"name", "pose"}, "teleport_robot": {"pose"},
+               "set_door": {"name", "state"}}[action]
     for key in event:
         if key != "action" and key not in allowed:
             raise ScenarioError(file, f"{field}.{key}", f"unknown field of {action}", f"its fields are {sorted(allowed)}")
@@ -180,4 +182,9 @@ def parse_edit(file: str, field: str, event: Mapping[str, Any], directory: Path)
         out["name"] = name
     if "pose" in allowed:
         out["pose"] = parse_pose(file, f"{field}.pose", event.get("pose"))
+    if "state" in allowed:
+        if event.get("state") not in DOOR_STATES:
+            raise ScenarioError(file, f"{field}.state", f"{event.get('state')!r} is not a door state",
+                                "write state = \"open\" or \"closed\"")
+        out["state"] = event["state"]
     return out

@@ -36,7 +36,12 @@ steering (or both wheel speeds) get a relative Gaussian actuator error (std actu
 * `{"action": "remove_object", "name"}` — any object, plan walls (`wall_<i>`) and movers included;
 * `{"action": "move_object", "name", "pose": [x, y, theta]}` — plan walls' frame is the world frame,
   so for them the pose is a displacement; movers cannot be moved (they follow their path);
-* `{"action": "teleport_robot", "pose": [x, y, theta]}` — also clears the contact state.
+* `{"action": "teleport_robot", "pose": [x, y, theta]}` — also clears the contact state;
+* `{"action": "set_door", "name", "state": "open" | "closed"}` — a door of the topology: closed, its
+  region's outline stands as a solid `door:<name>` of wall height; open, the solid is gone. The
+  doors are the `door` regions of the topology file named in `[maps]`, their outlines from its
+  regions DXF, read by `world.doors` (the world does not use the control system's maps package);
+  a door marked closed there starts closed.
 
 Random numbers per tick, all from the role's R250 stream: one normal_array call of 4 + n_sensors
 values (2 actuator, n_sensors range errors, 2 encoder), then one uniform per ray.
@@ -54,6 +59,7 @@ from bus.participant import Context, Participant
 from scenarios.robot import RobotConfig, robot_config
 from world import kinematics, shapes
 from world.config import WORLD_ACTIONS, ObjectSpec, WorldConfig, parse_edit, parse_world
+from world.doors import DoorSpec, load_doors
 from world.environment import Environment
 from world.importers import mesh_solid, plan_solids, ros_map_solid
 from world.movers import MoverPath
@@ -96,6 +102,11 @@ def build_environment(config: WorldConfig, robot: RobotConfig) -> tuple[Environm
     return env, movers
 
 
+def door_solid(door: DoorSpec, height_m: float) -> shapes.Solid:
+    """The solid of a closed door: its outline as a prism from the floor to height_m."""
+    return shapes.prism(np.asarray(door.outline_m), 0.0, height_m)
+
+
 def _finite(value: Any) -> float | None:
     """A command field as a float, None when it is not a finite number."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
@@ -128,12 +139,17 @@ class World(Participant):
             raise ScenarioError(file, "robot.start_pose", f"the robot's footprint overlaps {blocker!r} at the start",
                                 "move the start pose into free space")
         names = set(env.names)
+        doors = load_doors(scenario)
         for i, event in enumerate(scenario.events):
             if event.action not in WORLD_ACTIONS:
                 continue
             field = f"events[{i}]"
             edit = parse_edit(file, field, {"action": event.action, **event.fields}, scenario.directory)
-            if edit["action"] == "add_object":
+            if edit["action"] == "set_door":
+                if edit["name"] not in doors:
+                    raise ScenarioError(file, f"{field}.name", f"no door named {edit['name']!r} in the topology",
+                                        f"use one of: {', '.join(sorted(doors)) or '(none: [maps] has no topology)'}")
+            elif edit["action"] == "add_object":
                 name = edit["object"].name
                 if name in names:
                     raise ScenarioError(file, f"{field}.name", f"object {name!r} already exists", "choose a new name")
@@ -156,11 +172,15 @@ class World(Participant):
         self.robot = robot_config(ctx.scenario)
         self.config = parse_world(self.file, ctx.scenario.section("world"), ctx.scenario.directory)
         self.sensors = RangeModel(self.robot.sensors)
+        self.doors = load_doors(ctx.scenario)
         self._reset()
 
     def _reset(self) -> None:
         self.env, self.movers = build_environment(self.config, self.robot)
         self.static_objects = {o.name for o in self.config.objects}
+        for door in self.doors.values():
+            if door.closed:
+                self.env.add(door.solid_name, door_solid(door, self.config.wall_height_m))
         self.pose = self.robot.start_pose
         self.actuator = (0.0, 0.0)         # (speed_mps, steer_rad) or (left_mps, right_mps)
         self.command_tick: int | None = None   # the tick of the last command applied
@@ -198,6 +218,14 @@ class World(Participant):
                     return False
                 self.env.add(spec.name, object_solid(spec, self.robot.height_m / 2, "director/events"), spec.pose)
                 self.static_objects.add(spec.name)
+            elif action == "set_door":
+                door = self.doors.get(edit["name"])
+                if door is None:
+                    return False
+                if edit["state"] == "closed" and door.solid_name not in self.env:
+                    self.env.add(door.solid_name, door_solid(door, self.config.wall_height_m))
+                elif edit["state"] == "open" and door.solid_name in self.env:
+                    self.env.remove(door.solid_name)
             elif action == "teleport_robot":
                 self.pose = edit["pose"]
                 self.contact = ""
