@@ -64,21 +64,32 @@ class Search:
     expanded: int
 
 
-def astar(blocked: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> Search:
+def astar(blocked: np.ndarray, start: tuple[int, int], goal: tuple[int, int], heuristic: bool = True) -> Search:
     """8-connected A* over the free cells of `blocked` (nx, ny) bool with libtcod's integer Pathfinder:
     steps cost 5 straight, 7 diagonal, heuristic the octile distance with the same weights (exact on an
-    empty grid, never above the true cost, so the path is a shortest one). The start cell is the root even
-    when blocked. Integer arithmetic and one binary heap: the same cells on every CPU and every run."""
-    cost = np.logical_not(blocked).astype(np.int8)
-    graph = tcod.path.SimpleGraph(cost=cost, cardinal=STRAIGHT_COST, diagonal=DIAGONAL_COST)
+    empty grid, never above the true cost, so the path is a shortest one; heuristic=False: none, i.e.
+    Dijkstra). The start cell is the root even when blocked. The search runs on the bounding box of the
+    free cells, start and goal (the pre-plan's region route is usually far smaller than the map).
+    Integer arithmetic and one binary heap: the same cells on every CPU and every run."""
+    free = np.logical_not(blocked)
+    rows, cols = np.flatnonzero(free.any(axis=1)), np.flatnonzero(free.any(axis=0))
+    if rows.size == 0:
+        return Search(None, 0, 0)
+    x0, x1 = min(rows[0], start[0], goal[0]), max(rows[-1], start[0], goal[0]) + 1
+    y0, y1 = min(cols[0], start[1], goal[1]), max(cols[-1], start[1], goal[1]) + 1
+    graph = tcod.path.SimpleGraph(cost=free[x0:x1, y0:y1].astype(np.int8), cardinal=STRAIGHT_COST,
+                                  diagonal=DIAGONAL_COST)
+    if not heuristic:
+        graph.set_heuristic(cardinal=0, diagonal=0)
     finder = tcod.path.Pathfinder(graph)
-    finder.add_root(start)
-    path = finder.path_to(goal)
+    finder.add_root((start[0] - x0, start[1] - y0))
+    local_goal = (goal[0] - x0, goal[1] - y0)
+    path = finder.path_to(local_goal)
     distance = finder.distance
     expanded = int(np.count_nonzero(distance != _UNREACHED))
-    if distance[goal] == _UNREACHED:
+    if distance[local_goal] == _UNREACHED:
         return Search(None, 0, expanded)
-    return Search(np.asarray(path, dtype=np.int64), int(distance[goal]), expanded)
+    return Search(np.asarray(path, dtype=np.int64) + np.array([x0, y0]), int(distance[local_goal]), expanded)
 
 
 def simplify_cells(cells: np.ndarray, how: str) -> np.ndarray:
@@ -133,11 +144,12 @@ class Planner:
     """
 
     def __init__(self, grid: OccupancyGrid, config: PlannerConfig, raster: RegionRaster | None = None,
-                 graph: RegionGraph | None = None):
+                 graph: RegionGraph | None = None, heuristic: bool = True):
         self.grid, self.config, self.raster, self.graph = grid, config, raster, graph
+        self.heuristic = heuristic          # False: Dijkstra instead of A* (for comparisons)
 
     def with_grid(self, grid: OccupancyGrid) -> "Planner":
-        return Planner(grid, self.config, self.raster, self.graph)
+        return Planner(grid, self.config, self.raster, self.graph, self.heuristic)
 
     def _start_cell(self, cell: tuple[int, int], blocked: np.ndarray) -> tuple[int, int] | None:
         if not blocked[cell]:
@@ -178,12 +190,12 @@ class Planner:
                 route = self.graph.route(here[0], there[0], self.graph.blocked(states)) or ()
             if route:
                 off_route = self.raster.mask([i for i in self.raster.ids if i not in route])
-                search = astar(blocked | off_route, first, goal)
+                search = astar(blocked | off_route, first, goal, self.heuristic)
                 if search.cells is not None:
                     return self._done(search, route, search.expanded, preplanned=True, fallback=False)
                 expanded = search.expanded
         tried = self.config.preplan and topological
-        search = astar(blocked, first, goal)
+        search = astar(blocked, first, goal, self.heuristic)
         if search.cells is None:
             return _failed("unreachable", route, expanded + search.expanded, preplanned=False, fallback=tried)
         return self._done(search, route, expanded + search.expanded, preplanned=False, fallback=tried)
