@@ -2,7 +2,8 @@
 
 `simrob experiment NAME [--seeds N] [--jobs N] [--json] [--impl thesis|amcl] [--ticks N] [--png PATH]`
 with NAME one of localize-global, localize-local-pipca, relocalize, localize-dynamic, figure-7-4 (which
-also saves the series as PATH with the suffix .rrd for Rerun).
+also saves the series as PATH with the suffix .rrd for Rerun); plan-static and topology-gain are the
+planning experiments (scenarios.experiments.planning, their own options).
 """
 from __future__ import annotations
 
@@ -258,6 +259,9 @@ def _indexed_run(item: tuple[int, dict]) -> tuple[int, dict]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from scenarios.experiments import planning
+    if argv and argv[0] in planning.EXPERIMENTS:
+        return planning.main(list(argv))
     parser = argparse.ArgumentParser(prog="simrob experiment", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("name", choices=sorted(EXPERIMENTS))
