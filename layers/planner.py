@@ -137,7 +137,8 @@ class Planner:
     plan(start_m, goal_m, door_states) follows the thesis (§6.2.6): the Dijkstra route from the start's
     region to the goal's (a region of a point: the first region in file order holding its cell's
     centre); every cell of a region off the route is occupied (also where it overlaps a region of the
-    route, as a door's outline overlaps the rooms it joins); A*; when that finds
+    route, as a door's outline overlaps the rooms it joins), except the regions holding the start's and
+    the goal's cells; A*; when that finds
     nothing, A* again over the whole matrix (`fallback`). Cells of closed doors are occupied in both.
     A start inside the inflation band (the robot stands near a wall) starts from the nearest free cell
     within the inflation distance, nearest by cell distance then by (ix, iy).
@@ -189,7 +190,8 @@ class Planner:
             if here and there:
                 route = self.graph.route(here[0], there[0], self.graph.blocked(states)) or ()
             if route:
-                off_route = self.raster.mask([i for i in self.raster.ids if i not in route])
+                kept = set(route) | set(here) | set(there)
+                off_route = self.raster.mask([i for i in self.raster.ids if i not in kept])
                 search = astar(blocked | off_route, first, goal, self.heuristic)
                 if search.cells is not None:
                     return self._done(search, route, search.expanded, preplanned=True, fallback=False)

@@ -177,3 +177,11 @@ def test_topology_and_regions_must_agree(tmp_path):
                                                                                        "0 0 1 1 0\n0 0 1 1 0\n1 1 0 0 0\n1 1 0 0 0\n0 0 0 0 0\n")
     with pytest.raises(ScenarioError, match="have no outline"):
         load_maps(write_two_rooms(tmp_path, topology=bigger))
+
+
+def test_a_goal_in_a_doorway_beside_the_route_is_preplanned(floors):
+    planner, _ = floors["trinity"]
+    goal = (1.79, 1.71)                                   # corridor_e, inside door2's outline too
+    assert planner.raster.regions_at(*planner.grid.cell_of(goal)) == (7, 9)
+    result = planner.plan((0.65, 1.27), goal)
+    assert result.status == "ok" and result.preplanned and not result.fallback and result.regions == (5, 6, 7)
