@@ -17,7 +17,7 @@ from maps.topology import RegionGraph
 from scenarios.robot import Fields
 
 STRAIGHT_COST, DIAGONAL_COST = 5, 7
-SIMPLIFY = ("corners", "cells")
+SIMPLIFY = ("corners", "cells", "visible")
 STATUSES = ("ok", "unreachable", "goal_occupied", "outside_map")
 _UNREACHED = np.iinfo(np.intc).max
 
@@ -26,7 +26,8 @@ _UNREACHED = np.iinfo(np.intc).max
 class PlannerConfig:
     """cell_m: matrix cell; inflation_m: a cell whose centre is within this distance of a wall or object is
     occupied; preplan: restrict A* to the Dijkstra region route; simplify: 'corners' keeps the cells where
-    the path turns (and both ends), 'cells' every cell; wall_thickness_m: walls drawn as centre lines get
+    the path turns (and both ends), 'cells' every cell, 'visible' only the corners from which the next
+    kept one is not in a straight line of free cells (fewer, longer legs); wall_thickness_m: walls drawn as centre lines get
     this thickness before the grid is made (0 = as drawn)."""
 
     cell_m: float = 0.02
@@ -100,6 +101,30 @@ def simplify_cells(cells: np.ndarray, how: str) -> np.ndarray:
     steps = np.diff(cells, axis=0)
     turns = np.flatnonzero(np.any(steps[1:] != steps[:-1], axis=1)) + 1
     return cells[np.concatenate([[0], turns, [cells.shape[0] - 1]])]
+
+
+def _free_line(a: np.ndarray, b: np.ndarray, blocked: np.ndarray) -> bool:
+    """The straight line between the centres of cells a and b crosses only free cells, sampled every
+    quarter cell (both ends included)."""
+    n = int(np.max(np.abs(b - a))) * 4 + 2
+    t = np.arange(n, dtype=np.float64) / (n - 1)
+    ix = np.floor(a[0] + 0.5 + t * float(b[0] - a[0])).astype(np.int64)
+    iy = np.floor(a[1] + 0.5 + t * float(b[1] - a[1])).astype(np.int64)
+    return not blocked[ix, iy].any()
+
+
+def visible_cells(cells: np.ndarray, blocked: np.ndarray) -> np.ndarray:
+    """(k, 2) path cells -> its corners, dropping each corner that the line from the last kept one to the
+    next corner passes in free cells (greedy, from the start)."""
+    corners = simplify_cells(cells, "corners")
+    kept, i = [0], 0
+    while i < corners.shape[0] - 1:
+        j = i + 1
+        while j + 1 < corners.shape[0] and _free_line(corners[i], corners[j + 1], blocked):
+            j += 1
+        kept.append(j)
+        i = j
+    return corners[kept]
 
 
 def polyline_length_m(points_m: np.ndarray) -> float:
@@ -192,16 +217,22 @@ class Planner:
             if route:
                 kept = set(route) | set(here) | set(there)
                 off_route = self.raster.mask([i for i in self.raster.ids if i not in kept])
-                search = astar(blocked | off_route, first, goal, self.heuristic)
+                within = blocked | off_route
+                search = astar(within, first, goal, self.heuristic)
                 if search.cells is not None:
-                    return self._done(search, route, search.expanded, preplanned=True, fallback=False)
+                    return self._done(search, within, route, search.expanded, preplanned=True, fallback=False)
                 expanded = search.expanded
         tried = self.config.preplan and topological
         search = astar(blocked, first, goal, self.heuristic)
         if search.cells is None:
             return _failed("unreachable", route, expanded + search.expanded, preplanned=False, fallback=tried)
-        return self._done(search, route, expanded + search.expanded, preplanned=False, fallback=tried)
+        return self._done(search, blocked, route, expanded + search.expanded, preplanned=False, fallback=tried)
 
-    def _done(self, search: Search, route, expanded: int, preplanned: bool, fallback: bool) -> Plan:
-        points = self.grid.centre_of(simplify_cells(search.cells, self.config.simplify))
+    def _done(self, search: Search, blocked: np.ndarray, route, expanded: int, preplanned: bool,
+              fallback: bool) -> Plan:
+        if self.config.simplify == "visible":
+            kept = visible_cells(search.cells, blocked)
+        else:
+            kept = simplify_cells(search.cells, self.config.simplify)
+        points = self.grid.centre_of(kept)
         return Plan("ok", points, polyline_length_m(points), tuple(route), expanded, preplanned, fallback)

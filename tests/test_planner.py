@@ -113,7 +113,7 @@ def test_grid_inflation_and_outside(floors):
 
 def test_waypoints_keep_the_inflation_distance_off_the_walls(floors):
     planner, plan = floors["trinity"]
-    for how in ("cells", "corners"):
+    for how in ("cells", "corners", "visible"):
         p = Planner(planner.grid, replace(planner.config, simplify=how), planner.raster, planner.graph)
         result = p.plan((1.15, 0.68), (2.2, 2.2))
         assert result.status == "ok"
@@ -185,3 +185,16 @@ def test_a_goal_in_a_doorway_beside_the_route_is_preplanned(floors):
     assert planner.raster.regions_at(*planner.grid.cell_of(goal)) == (7, 9)
     result = planner.plan((0.65, 1.27), goal)
     assert result.status == "ok" and result.preplanned and not result.fallback and result.regions == (5, 6, 7)
+
+
+def test_visible_waypoints_are_fewer_and_their_legs_stay_in_free_cells(floors):
+    planner, plan = floors["trinity"]
+    corners = planner.plan((1.15, 0.68), (0.2, 2.2))
+    visible = Planner(planner.grid, replace(planner.config, simplify="visible"), planner.raster,
+                      planner.graph).plan((1.15, 0.68), (0.2, 2.2))
+    assert visible.status == "ok" and 2 <= len(visible.waypoints_m) < len(corners.waypoints_m)
+    assert visible.length_m <= corners.length_m + 1e-9
+    np.testing.assert_array_equal(visible.waypoints_m[[0, -1]], corners.waypoints_m[[0, -1]])
+    legs = [LineString(visible.waypoints_m[i:i + 2]) for i in range(len(visible.waypoints_m) - 1)]
+    lines = MultiLineString([LineString(w.points_m.tolist()) for w in plan.walls])
+    assert min(leg.distance(lines) for leg in legs) > 0.10 - 0.02 * 0.71      # within half a cell diagonal
