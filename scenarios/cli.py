@@ -80,6 +80,10 @@ def cmd_run(args) -> int:
         metrics = localization_metrics(run_dir)
         if metrics is not None:
             report["localization"] = vars(metrics)
+        from scenarios.metrics import plan_summary
+        plans = plan_summary(run_dir)
+        if plans is not None:
+            report["plans"] = plans
         if not args.no_rrd:
             from recorder.rerun_view import rrd_from_recording
             report["rrd"] = str(rrd_from_recording(run_dir))
@@ -99,6 +103,9 @@ def cmd_run(args) -> int:
                      if m["mean_error_after_localized_m"] is not None else "")
             print(f"  localizer    {when}{after}, final error {100 * m['final_error_m']:.1f} cm, "
                   f"collisions {m['collisions']}")
+        for p in report.get("plans", []):
+            print(f"  plan {p['request_id']:<7} tick {p['tick']}: {p['status']}, {p['length_m']:.2f} m, "
+                  f"{p['waypoints']} waypoints, {p['expanded_cells']} cells" + (", fallback" if p["fallback"] else ""))
         if record:
             print(f"  recording    {report['recording']}" + (f"   view: simrob view {run_dir}" if "rrd" in report else ""))
         print(f"  fingerprint  {result.fingerprint}")

@@ -52,3 +52,20 @@ def localization_metrics(run_dir: str | Path) -> LocalizationMetrics | None:
 def reader_value(payload: bytes):
     from bus.codec import Envelope
     return Envelope.decode(payload).v
+
+
+def plan_summary(run_dir: str | Path) -> list[dict] | None:
+    """Every `deliberative/plan` of a recording: {tick, request_id, status, length_m, expanded_cells,
+    waypoints, preplanned, fallback}; None when the run has no deliberative role's plans."""
+    from recorder.reader import RunReader
+
+    plans = []
+    for record in RunReader(run_dir, quiet=True).ticks():
+        writes = dict(record.writes)
+        if "deliberative/plan" in writes:
+            plan = reader_value(writes["deliberative/plan"])
+            plans.append({"tick": record.tick, "request_id": plan["request_id"], "status": plan["status"],
+                          "length_m": plan["length_m"], "expanded_cells": plan["expanded_cells"],
+                          "waypoints": len(plan["waypoints_m"]), "preplanned": plan["preplanned"],
+                          "fallback": plan["fallback"]})
+    return plans or None

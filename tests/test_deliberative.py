@@ -8,6 +8,7 @@ makes room1 unreachable; bad requests, map updates and door events are counted, 
 the same bytes in-process twice, over Zenoh and under other CPU kernels.
 """
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -97,9 +98,9 @@ def write_scenario(tmp_path: Path, script=SCRIPT, extra: str = "") -> Path:
         impl = "layers.deliberative:Deliberative"
         {extra}
         [maps]
-        plan = "{TRINITY / 'plan.dxf'}"
-        regions = "{TRINITY / 'regions.dxf'}"
-        topology = "{TRINITY / 'topology.txt'}"
+        plan = "plan.dxf"
+        regions = "regions.dxf"
+        topology = "topology.txt"
         [[events]]
         at_tick = 11
         action = "set_door"
@@ -111,6 +112,8 @@ def write_scenario(tmp_path: Path, script=SCRIPT, extra: str = "") -> Path:
         name = "door99"
         state = "closed"
     """).replace("{}", "\n".join(lines))
+    for name in ("plan.dxf", "regions.dxf", "topology.txt"):
+        shutil.copy(TRINITY / name, tmp_path / name)
     path = tmp_path / "scenario.toml"
     path.write_text(text)
     return path
@@ -220,3 +223,18 @@ def test_bad_params_are_scenario_errors(tmp_path):
                          ("speed = 1", "speed")):
         with pytest.raises(ScenarioError, match=field):
             load_scenario(write_scenario(tmp_path, extra=extra))
+
+
+def test_the_cli_prints_every_plan_and_its_status(trinity_run, tmp_path):
+    from tests.conftest import last_json, run_cli
+    path = write_scenario(tmp_path)
+    done = run_cli("run", str(path), "--transport", "inproc", "--no-rrd", "--out", str(tmp_path / "run"))
+    assert done.returncode == 0, done.stderr
+    lines = [line for line in done.stdout.splitlines() if line.strip().startswith("plan ")]
+    assert [line.split(":")[1].split(",")[0].strip() for line in lines] == \
+        ["ok", "ok", "outside_map", "goal_occupied", "ok", "unreachable"]
+    assert "fallback" in lines[-1]
+    report = last_json(run_cli("run", str(path), "--transport", "inproc", "--no-rrd", "--json",
+                               "--out", str(tmp_path / "again")).stdout)
+    assert report["fingerprint"] == trinity_run[0].fingerprint
+    assert [p["request_id"] for p in report["plans"]] == [1, 2, 3, 4, 6, 7]
