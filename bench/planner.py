@@ -4,7 +4,8 @@ against a plain heapq Dijkstra on the same grid in the same run (ratios and abso
 
 `simrob bench planner [--json] [--pairs N] [--pipca-cell-m C] [--floors trinity pipca]`. The longest
 path is found by two Dijkstra sweeps (from the start pose to the farthest cell, from there to the
-farthest again). Times are the best of three calls.
+farthest again). Times are the best of three calls, wall and CPU time of this process (on a shared
+machine the CPU time is the closer measure of one core).
 """
 from __future__ import annotations
 
@@ -69,13 +70,15 @@ def farthest(blocked: np.ndarray, start: tuple[int, int]) -> tuple[int, int]:
     return divmod(flat, blocked.shape[1])
 
 
-def _best_s(run, repeats: int = 3) -> float:
-    best = float("inf")
+def _best_s(run, repeats: int = 3) -> tuple[float, float]:
+    """The shortest wall and the shortest CPU time (s) of `repeats` calls: on a shared machine the CPU
+    time of this process is the closer measure of one core's speed."""
+    wall = cpu = float("inf")
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         run()
-        best = min(best, time.perf_counter() - t0)
-    return best
+        wall, cpu = min(wall, time.perf_counter() - t0), min(cpu, time.process_time() - c0)
+    return wall, cpu
 
 
 def _pair(planner: Planner, start: tuple[int, int], goal: tuple[int, int], reference: bool) -> dict:
@@ -85,16 +88,18 @@ def _pair(planner: Planner, start: tuple[int, int], goal: tuple[int, int], refer
     for name, preplan in (("astar", False), ("preplan", True)):
         p = Planner(grid, replace(planner.config, preplan=preplan), planner.raster, planner.graph)
         plan = p.plan(start_m, goal_m)
-        row[f"{name}_ms"] = 1000 * _best_s(lambda: p.plan(start_m, goal_m))
+        wall, cpu = _best_s(lambda: p.plan(start_m, goal_m))
+        row[f"{name}_ms"], row[f"{name}_cpu_ms"] = 1000 * wall, 1000 * cpu
         row[f"{name}_expanded"] = plan.expanded_cells
         row[f"{name}_length_m"] = plan.length_m
         row[f"{name}_status"] = plan.status
     search = astar(grid.occupied, start, goal)
     row["astar_cost"] = search.cost
     if reference:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         cost, popped = dijkstra_reference(grid.occupied, start, goal)
         row["dijkstra_ms"] = 1000 * (time.perf_counter() - t0)
+        row["dijkstra_cpu_ms"] = 1000 * (time.process_time() - c0)
         row["dijkstra_popped"] = popped
         row["same_cost"] = cost == search.cost
         row["dijkstra_over_astar"] = row["dijkstra_ms"] / row["astar_ms"]
@@ -148,10 +153,11 @@ def main(argv: list[str] | None = None) -> int:
         lo = f["longest"]
         print(f"{f['floor']}: {f['shape'][0]} x {f['shape'][1]} cells of {f['cell_m'] * 100:g} cm, "
               f"{f['free_cells']} free")
-        print(f"  longest path {lo['astar_length_m']:.2f} m: A* {lo['astar_ms']:.1f} ms ({lo['astar_expanded']} cells), "
-              f"pre-plan + A* {lo['preplan_ms']:.1f} ms ({lo['preplan_expanded']} cells), heapq Dijkstra "
-              f"{lo['dijkstra_ms']:.0f} ms ({lo['dijkstra_popped']} popped): x{lo['dijkstra_over_astar']:.0f} / "
-              f"x{lo['dijkstra_over_preplan']:.0f}, same length {'yes' if lo['same_cost'] else 'NO'}")
+        print(f"  longest path {lo['astar_length_m']:.2f} m, wall (CPU) ms: A* {lo['astar_ms']:.1f} "
+              f"({lo['astar_cpu_ms']:.1f}), {lo['astar_expanded']} cells; pre-plan + A* {lo['preplan_ms']:.1f} "
+              f"({lo['preplan_cpu_ms']:.1f}), {lo['preplan_expanded']} cells; heapq Dijkstra {lo['dijkstra_ms']:.0f} "
+              f"({lo['dijkstra_cpu_ms']:.0f}), {lo['dijkstra_popped']} popped: x{lo['dijkstra_over_astar']:.0f} / "
+              f"x{lo['dijkstra_over_preplan']:.0f}; same length {'yes' if lo['same_cost'] else 'NO'}")
         rows = f["pairs"]
         print(f"  {len(rows)} random pairs, medians: A* {_summary(rows, 'astar_ms'):.2f} ms, pre-plan + A* "
               f"{_summary(rows, 'preplan_ms'):.2f} ms, Dijkstra / A* x{_summary(rows, 'dijkstra_over_astar'):.0f}, "
