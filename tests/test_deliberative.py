@@ -238,3 +238,13 @@ def test_the_cli_prints_every_plan_and_its_status(trinity_run, tmp_path):
                                "--out", str(tmp_path / "again")).stdout)
     assert report["fingerprint"] == trinity_run[0].fingerprint
     assert [p["request_id"] for p in report["plans"]] == [1, 2, 3, 4, 6, 7]
+
+
+def test_a_hot_swap_mid_run_keeps_the_fingerprint_and_the_role_never_reads_the_truth(trinity_run, tmp_path):
+    from bus.inproc import Swap
+    from bus.keys import GROUND_TRUTH_KEYS
+    from layers.deliberative import Deliberative
+    assert not set(Deliberative.reads) & GROUND_TRUTH_KEYS
+    scenario = load_scenario(write_scenario(tmp_path))
+    swapped = run_scenario(scenario, swaps=[Swap("deliberative", "layers.deliberative:Deliberative", 13)])
+    assert swapped.fingerprint == trinity_run[0].fingerprint        # door1 closed and the box survive the swap
