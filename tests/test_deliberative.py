@@ -226,18 +226,15 @@ def test_bad_params_are_scenario_errors(tmp_path):
 
 
 def test_the_cli_prints_every_plan_and_its_status(trinity_run, tmp_path):
-    from tests.conftest import last_json, run_cli
+    from tests.conftest import run_cli
     path = write_scenario(tmp_path)
     done = run_cli("run", str(path), "--transport", "inproc", "--no-rrd", "--out", str(tmp_path / "run"))
     assert done.returncode == 0, done.stderr
     lines = [line for line in done.stdout.splitlines() if line.strip().startswith("plan ")]
     assert [line.split(":")[1].split(",")[0].strip() for line in lines] == \
         ["ok", "ok", "outside_map", "goal_occupied", "ok", "unreachable"]
-    assert "fallback" in lines[-1]
-    report = last_json(run_cli("run", str(path), "--transport", "inproc", "--no-rrd", "--json",
-                               "--out", str(tmp_path / "again")).stdout)
-    assert report["fingerprint"] == trinity_run[0].fingerprint
-    assert [p["request_id"] for p in report["plans"]] == [1, 2, 3, 4, 6, 7]
+    assert "fallback" in lines[-1] and [int(line.split()[1]) for line in lines] == [1, 2, 3, 4, 6, 7]
+    assert f"fingerprint  {trinity_run[0].fingerprint}" in done.stdout
 
 
 def test_a_hot_swap_mid_run_keeps_the_fingerprint_and_the_role_never_reads_the_truth(trinity_run, tmp_path):
