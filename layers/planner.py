@@ -163,8 +163,8 @@ class Planner:
     region to the goal's (a region of a point: the first region in file order holding its cell's
     centre); every cell of a region off the route is occupied (also where it overlaps a region of the
     route, as a door's outline overlaps the rooms it joins), except the regions holding the start's and
-    the goal's cells; A*; when that finds
-    nothing, A* again over the whole matrix (`fallback`). Cells of closed doors are occupied in both.
+    the goal's cells; A*; when that finds nothing (or a point lies in no region, or no route exists),
+    A* again over the whole matrix (`fallback`). Cells of closed doors are occupied in both.
     A start inside the inflation band (the robot stands near a wall) starts from the nearest free cell
     within the inflation distance, nearest by cell distance then by (ix, iy).
     """

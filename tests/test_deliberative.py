@@ -149,7 +149,7 @@ def test_every_new_request_gets_a_plan_and_bad_input_a_status(trinity_run):
     _, plans, doors = trinity_run
     by_id = {p["request_id"]: p for p in plans.values()}
     assert sorted(by_id) == [1, 2, 3, 4, 6, 7] and len(plans) == 6        # 5 malformed, 7 once
-    first, second = by_id[1], by_id[2]
+    first = by_id[1]
     assert first["status"] == "ok" and first["regions"] == [6, 8, 1] and first["preplanned"]
     assert np.linalg.norm(first["waypoints_m"][0] - START) < 0.02 and np.linalg.norm(first["waypoints_m"][-1] - ROOM1) < 0.02
     assert by_id[3]["status"] == "outside_map" and by_id[4]["status"] == "goal_occupied"
