@@ -80,8 +80,8 @@ def cmd_run(args) -> int:
         metrics = localization_metrics(run_dir)
         if metrics is not None:
             report["localization"] = vars(metrics)
-        from scenarios.metrics import plan_summary
-        plans = plan_summary(run_dir)
+        from scenarios.metrics import plan_report
+        plans = plan_report(run_dir, scenario)
         if plans is not None:
             report["plans"] = plans
         if not args.no_rrd:
@@ -105,7 +105,8 @@ def cmd_run(args) -> int:
                   f"collisions {m['collisions']}")
         for p in report.get("plans", []):
             print(f"  plan {p['request_id']:<7} tick {p['tick']}: {p['status']}, {p['length_m']:.2f} m, "
-                  f"{p['waypoints']} waypoints, {p['expanded_cells']} cells" + (", fallback" if p["fallback"] else ""))
+                  f"{p['waypoints']} waypoints, {p['expanded_cells']} cells" + (", fallback" if p["fallback"] else "")
+                  + (f", {p['wall_ms']:.1f} ms" if p["wall_ms"] is not None else ""))
         if record:
             print(f"  recording    {report['recording']}" + (f"   view: simrob view {run_dir}" if "rrd" in report else ""))
         print(f"  fingerprint  {result.fingerprint}")

@@ -69,3 +69,64 @@ def plan_summary(run_dir: str | Path) -> list[dict] | None:
                           "waypoints": len(plan["waypoints_m"]), "preplanned": plan["preplanned"],
                           "fallback": plan["fallback"]})
     return plans or None
+
+
+def plan_timings(run_dir: str | Path, scenario, role: str = "deliberative") -> list[dict] | None:
+    """The planning wall time of every recorded plan, timed again after the run (wall time never enters
+    a recording): a fresh instance of the scenario's planning role steps through the recorded inputs at
+    the ticks it ran. Returns [{tick, request_id, wall_ms, same}] (same: it wrote the recorded bytes), or
+    None when the scenario has no such role or the recording no plan."""
+    import time
+
+    from bus.codec import encode_value
+    from bus.participant import Context, Entry, Snapshot
+    from bus.r250 import stream_for
+    from recorder.reader import RunReader
+    from scenarios.loader import import_impl
+
+    if role not in scenario.role_names:
+        return None
+    spec = scenario.role(role)
+    planner = import_impl(spec.impl, str(scenario.path), f"roles.{role}.impl")()
+    planner.setup(Context(role, scenario, spec.params, stream_for(scenario.seed, role), scenario.dt_s, scenario.seed))
+    entries: dict = {}
+    out = []
+    for record in RunReader(run_dir, quiet=True).ticks():
+        writes = dict(record.writes)
+        recorded = writes.get(f"{role}/plan")
+        due = any(key in entries and entries[key].tick == record.tick - 1 for key in planner.wakes_on)
+        if due:
+            snapshot = Snapshot(role, record.tick, frozenset(planner.reads), dict(entries))
+            started = time.perf_counter()
+            result = planner.step(record.tick, snapshot)
+            wall_ms = 1000 * (time.perf_counter() - started)
+            if recorded is not None:
+                same = "plan" in result and encode_value(result["plan"]) == encode_value(reader_value(recorded))
+                out.append({"tick": record.tick, "request_id": reader_value(recorded)["request_id"],
+                            "wall_ms": wall_ms, "same": same})
+        for key in planner.reads:
+            if key in writes:
+                entries[key] = Entry(reader_value(writes[key]), record.tick, 0)
+    return out or None
+
+
+def plan_report(run_dir: str | Path, scenario) -> list[dict] | None:
+    """plan_summary with each plan's wall time (plan_timings) as `wall_ms`; the wall times also go to
+    the run.json sidecar as `planning`: [{tick, request_id, wall_ms, same}]."""
+    import json
+
+    plans = plan_summary(run_dir)
+    if plans is None:
+        return None
+    timings = plan_timings(run_dir, scenario) or []
+    by_tick = {t["tick"]: t for t in timings}
+    for plan in plans:
+        plan["wall_ms"] = by_tick[plan["tick"]]["wall_ms"] if plan["tick"] in by_tick else None
+    sidecar = Path(run_dir) / "run.json"
+    try:
+        facts = json.loads(sidecar.read_text())
+    except (OSError, ValueError):
+        facts = {}
+    facts["planning"] = timings
+    sidecar.write_text(json.dumps(facts, indent=1))
+    return plans

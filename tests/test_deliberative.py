@@ -7,6 +7,7 @@ A new request id gets a plan, the same id none; an inserted box changes the next
 makes room1 unreachable; bad requests, map updates and door events are counted, never crash the role;
 the same bytes in-process twice, over Zenoh and under other CPU kernels.
 """
+import json
 import os
 import shutil
 import subprocess
@@ -225,7 +226,7 @@ def test_bad_params_are_scenario_errors(tmp_path):
             load_scenario(write_scenario(tmp_path, extra=extra))
 
 
-def test_the_cli_prints_every_plan_and_its_status(trinity_run, tmp_path):
+def test_the_cli_prints_every_plan_and_the_sidecar_has_its_wall_time(trinity_run, tmp_path):
     from tests.conftest import run_cli
     path = write_scenario(tmp_path)
     done = run_cli("run", str(path), "--transport", "inproc", "--no-rrd", "--out", str(tmp_path / "run"))
@@ -235,6 +236,10 @@ def test_the_cli_prints_every_plan_and_its_status(trinity_run, tmp_path):
         ["ok", "ok", "outside_map", "goal_occupied", "ok", "unreachable"]
     assert "fallback" in lines[-1] and [int(line.split()[1]) for line in lines] == [1, 2, 3, 4, 6, 7]
     assert f"fingerprint  {trinity_run[0].fingerprint}" in done.stdout
+    recording = next(line.split()[1] for line in done.stdout.splitlines() if line.strip().startswith("recording"))
+    timings = json.loads((Path(recording).parent / "run.json").read_text())["planning"]   # never in the MCAP
+    assert [t["request_id"] for t in timings] == [1, 2, 3, 4, 6, 7] and all(t["same"] for t in timings)
+    assert all(t["wall_ms"] > 0 for t in timings)
 
 
 def test_a_hot_swap_mid_run_keeps_the_fingerprint_and_the_role_never_reads_the_truth(trinity_run, tmp_path):
@@ -245,3 +250,4 @@ def test_a_hot_swap_mid_run_keeps_the_fingerprint_and_the_role_never_reads_the_t
     scenario = load_scenario(write_scenario(tmp_path))
     swapped = run_scenario(scenario, swaps=[Swap("deliberative", "layers.deliberative:Deliberative", 13)])
     assert swapped.fingerprint == trinity_run[0].fingerprint        # door1 closed and the box survive the swap
+
