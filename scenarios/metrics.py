@@ -112,9 +112,12 @@ def plan_timings(run_dir: str | Path, scenario, role: str = "deliberative") -> l
 
 def plan_report(run_dir: str | Path, scenario) -> list[dict] | None:
     """plan_summary with each plan's wall time (plan_timings) as `wall_ms`; the wall times also go to
-    the run.json sidecar as `planning`: [{tick, request_id, wall_ms, same}]."""
+    the run.json sidecar as `planning`: [{tick, request_id, wall_ms, same}]. None without a
+    `deliberative` role or plans."""
     import json
 
+    if "deliberative" not in scenario.role_names:          # no planner: do not read the recording again
+        return None
     plans = plan_summary(run_dir)
     if plans is None:
         return None
