@@ -1,6 +1,9 @@
 """Smoke runs of `simrob bench planner` and the planning experiments on reduced sizes (few pairs, coarse PIPCA
 cells), with the properties their numbers must have; bad [planning] tables are ScenarioErrors."""
 import json
+import tomllib
+from pathlib import Path
+from types import MappingProxyType, SimpleNamespace
 
 import pytest
 
@@ -8,7 +11,8 @@ from bench import planner as bench_planner
 from bus.errors import ScenarioError
 from scenarios.experiments import main as experiment_main
 from scenarios.experiments.planning import parse_planning
-from scenarios.loader import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_bench_planner_smoke(capsys):
@@ -46,8 +50,6 @@ def test_plan_static_and_topology_gain_smoke(capsys):
 
 
 def test_bad_planning_tables(tmp_path):
-    import tomllib
-    from types import MappingProxyType, SimpleNamespace
     for table, field in (("start_pose = [1, 2]\ngoals = [[0.2, 0.2]]", "start_pose"),
                          ("start_pose = [1, 2, 0]\ngoals = []", "goals"),
                          ("start_pose = [1, 2, 0]\ngoals = [[0.2, 0.2]]\npairs = [[[0, 0]]]", "pairs"),
@@ -57,6 +59,8 @@ def test_bad_planning_tables(tmp_path):
         scenario = SimpleNamespace(path=tmp_path / "scenario.toml", section=lambda name, s=section: s)
         with pytest.raises(ScenarioError, match=field):
             parse_planning(scenario)
-    for name in ("trinity", "pipca"):
-        spec = parse_planning(load_scenario(name))
+    for name in ("trinity", "pipca"):                     # the shipped tables, read without the roles' checks
+        path = ROOT / "scenarios" / name / "scenario.toml"
+        section = MappingProxyType(tomllib.loads(path.read_text())["planning"])
+        spec = parse_planning(SimpleNamespace(path=path, section=lambda name, s=section: s))
         assert len(spec.goals) == 10 and len(spec.pairs) == 10
