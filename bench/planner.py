@@ -5,7 +5,7 @@ against a plain heapq Dijkstra on the same grid in the same run (ratios and abso
 `simrob bench planner [--json] [--pairs N] [--pipca-cell-m C] [--floors trinity pipca]`. The longest
 path is found by two Dijkstra sweeps (from the start pose to the farthest cell, from there to the
 farthest again). Times are the best of three calls, wall and CPU time of this process (on a shared
-machine the CPU time is the closer measure of one core).
+machine the CPU time is the closer measure of one core); the ratios are of CPU times.
 """
 from __future__ import annotations
 
@@ -102,8 +102,8 @@ def _pair(planner: Planner, start: tuple[int, int], goal: tuple[int, int], refer
         row["dijkstra_cpu_ms"] = 1000 * (time.process_time() - c0)
         row["dijkstra_popped"] = popped
         row["same_cost"] = cost == search.cost
-        row["dijkstra_over_astar"] = row["dijkstra_ms"] / row["astar_ms"]
-        row["dijkstra_over_preplan"] = row["dijkstra_ms"] / row["preplan_ms"]
+        row["dijkstra_over_astar"] = row["dijkstra_cpu_ms"] / row["astar_cpu_ms"]        # ratios of CPU times
+        row["dijkstra_over_preplan"] = row["dijkstra_cpu_ms"] / row["preplan_cpu_ms"]
     return row
 
 
