@@ -8,7 +8,8 @@
 
 `simrob experiment plan-static|topology-gain [--scenario NAME ...] [--json] [--cell-m C] [--limit N]`.
 The planner's parameters come from the scenario's `[roles.deliberative]` (defaults when it has none);
-times are the best of three calls, measured here and never written to a blackboard.
+times are the best of three calls of this process's CPU time (the machine may be shared), measured here
+and never written to a blackboard.
 """
 from __future__ import annotations
 
@@ -85,12 +86,15 @@ def scenario_planner(scenario: Any, cell_m: float | None = None) -> Planner:
 
 
 def _timed(planner: Planner, start, goal) -> dict:
-    best = float("inf")
+    """One plan with its best wall and CPU time of three calls (`ms` is the CPU time of this process: on a
+    shared machine the closer measure of one core; `wall_ms` beside it)."""
+    wall = cpu = float("inf")
     for _ in range(3):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         plan = planner.plan(start, goal)
-        best = min(best, time.perf_counter() - t0)
-    return {"status": plan.status, "ms": 1000 * best, "length_m": plan.length_m, "expanded": plan.expanded_cells,
+        wall, cpu = min(wall, time.perf_counter() - t0), min(cpu, time.process_time() - c0)
+    return {"status": plan.status, "ms": 1000 * cpu, "wall_ms": 1000 * wall, "length_m": plan.length_m,
+            "expanded": plan.expanded_cells,
             "preplanned": plan.preplanned, "fallback": plan.fallback, "regions": list(plan.regions)}
 
 
@@ -139,7 +143,7 @@ def topology_gain(name: str, cell_m: float | None, limit: int | None) -> dict:
 def _print_static(result: dict) -> None:
     print(f"\nTab. 7.8 on {result['scenario']} ({result['shape'][0]} x {result['shape'][1]} cells of "
           f"{result['cell_m'] * 100:g} cm), A* only, from {result['start_pose'][:2]} (ours | thesis)")
-    print(f"{'sim':>3} {'goal m':>14} {'status':>8} {'time s':>17} {'length cm':>19} {'cells':>8}")
+    print(f"{'sim':>3} {'goal m':>14} {'status':>8} {'CPU time s':>17} {'length cm':>19} {'cells':>8}")
     for i, r in enumerate(result["rows"]):
         t = TAB_7_8[i] if result["scenario"] == "trinity" and i < len(TAB_7_8) else None
         thesis_t, thesis_l = (f"{t[0]:.2f}", f"{t[1]:.2f}") if t else ("-", "-")
@@ -149,7 +153,7 @@ def _print_static(result: dict) -> None:
 
 def _print_gain(result: dict) -> None:
     print(f"\n§7.2.4 on {result['scenario']} ({result['shape'][0]} x {result['shape'][1]} cells of "
-          f"{result['cell_m'] * 100:g} cm): cells expanded and ms without | with the pre-plan, gain %")
+          f"{result['cell_m'] * 100:g} cm): cells expanded and CPU ms without | with the pre-plan, gain %")
     print(f"{'pair':>4} {'A* cells':>17} {'A* ms':>15} {'gain cells':>10} {'gain ms':>8} "
           f"{'Dijkstra cells':>17} {'gain cells':>10} {'length m':>15}")
     for i, r in enumerate(result["rows"]):
