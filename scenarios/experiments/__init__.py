@@ -264,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
         return planning.main(list(argv))
     parser = argparse.ArgumentParser(prog="simrob experiment", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("name", choices=sorted(EXPERIMENTS))
+    parser.add_argument("name", choices=sorted([*EXPERIMENTS, *planning.EXPERIMENTS]))
     parser.add_argument("--seeds", type=int, default=10, help="runs per set (seeds 1..N; poses for relocalize)")
     parser.add_argument("--jobs", type=int, default=1, help="parallel processes")
     parser.add_argument("--json", action="store_true", help="print every run's metrics as JSON")
