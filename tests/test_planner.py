@@ -198,3 +198,16 @@ def test_visible_waypoints_are_fewer_and_their_legs_stay_in_free_cells(floors):
     legs = [LineString(visible.waypoints_m[i:i + 2]) for i in range(len(visible.waypoints_m) - 1)]
     lines = MultiLineString([LineString(w.points_m.tolist()) for w in plan.walls])
     assert min(leg.distance(lines) for leg in legs) > 0.10 - 0.02 * 0.71      # within half a cell diagonal
+
+
+def test_map_updates_regenerate_the_matrix_like_a_fresh_one(tmp_path):
+    planner, plan = build_planner(write_two_rooms(tmp_path), PlannerConfig(inflation_m=0.05))
+    wall = [{"op": "add", "id": "screen", "points_m": [[0.3, 0.5], [0.3, 1.5]], "closed": False}]
+    removed = [{"op": "remove", "id": "wall_1"}]                          # the lower half of the inner wall
+    for ops in (wall, removed, wall + removed):
+        new_plan = plan.with_updates(ops)
+        grid, recomputed = planner.grid.updated(plan, new_plan)
+        assert recomputed == grid.occupied.size                          # not solids only: all of it
+        fresh = OccupancyGrid.from_map(new_plan, 0.02, 0.05)
+        assert np.array_equal(grid.occupied, fresh.occupied) and np.array_equal(grid.outside, fresh.outside)
+        assert not np.array_equal(grid.occupied, planner.grid.occupied)
