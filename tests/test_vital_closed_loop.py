@@ -237,3 +237,25 @@ def test_vital_is_deterministic_in_process_and_over_zenoh(tmp_path):
     over_zenoh = run_zenoh(scenario, tmp_path / "z", "det-vital", record=False)
     assert over_zenoh.fingerprint == first.fingerprint
     assert over_zenoh.dropped == 0 and over_zenoh.forged == 0
+
+
+def test_a_differential_robot_reaches_room3_through_its_door(tmp_path):
+    """The same role on a differential robot of the same size: `wheels` commands instead of `drive`."""
+    robot = textwrap.dedent("""
+        kind = "differential"
+        length_m = 0.08
+        width_m = 0.06
+        height_m = 0.06
+        wheel_radius_m = 0.01
+        axle_m = 0.05
+        max_speed_mps = 0.3
+    """)
+    to_room3 = [[1.30, 0.85], [1.60, 0.53], [1.84, 0.53], [2.00, 0.53], [2.15, 0.40]]
+    scenario = load_scenario(trinity_scenario(
+        tmp_path, 360, START, f'behaviours = ["goto", "avoid"]\nwaypoints = {to_room3}\nadvance_m = 0.10',
+        robot=robot))
+    seen = Observer()
+    run_scenario(scenario, observer=seen)
+    poses = np.array(seen.poses)
+    assert seen.collisions == 0 and clearance_m(scenario, poses) > 0.02
+    assert np.hypot(*(poses[-1, :2] - np.array(to_room3[-1]))) < 0.05 and poses[-1, 0] > 1.84 + 0.05
