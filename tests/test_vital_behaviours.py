@@ -366,3 +366,36 @@ def test_checkpoint_restores_the_same_outputs(tmp_path):
     twin.restore(role.state())
     for tick in range(30, 130):
         assert encode_value(step(twin, tick, values)) == encode_value(step(role, tick, values))
+
+
+def outputs_digest(tmp_path: Path) -> str:
+    """SHA-256 of the role's outputs over 120 ticks of wander+avoid, then goto+avoid, then reverse,
+    with readings that change every tick."""
+    import hashlib
+    role, digest = setup_role(tmp_path), hashlib.sha256()
+    for tick in range(1, 121):
+        behaviours = ["wander", "avoid"] if tick < 50 else ["goto", "avoid"] if tick < 90 else ["reverse"]
+        ranges = 0.05 + 0.9 * (np.arange(16, dtype=np.float64) * 0.37 + tick * 0.113) % 1.0
+        values = dict(GOOD, **{"functional/state": {"behaviours": behaviours}, "world/ranges": {"ranges_m": ranges},
+                               "localizer/estimate": {"x_m": 1.0 + 0.003 * tick, "y_m": 0.7, "theta_rad": 0.05 * tick}})
+        digest.update(encode_value(step(role, tick, values)))
+    return digest.hexdigest()
+
+
+def test_same_outputs_with_other_cpu_kernels(tmp_path):
+    """numpy's SIMD dispatch and glibc's FMA variants (DESIGN §6) change nothing in the role's bytes."""
+    import os
+    import subprocess
+    import sys
+    code = textwrap.dedent(f"""
+        import sys
+        from pathlib import Path
+        sys.path.insert(0, {str(ROOT)!r})
+        from tests.test_vital_behaviours import outputs_digest
+        print(outputs_digest(Path({str(tmp_path)!r})))
+    """)
+    env = dict(os.environ, NPY_DISABLE_CPU_FEATURES="AVX512_ICL AVX512_SPR X86_V4 AVX2 FMA3 X86_V3",
+               GLIBC_TUNABLES="glibc.cpu.hwcaps=-AVX2,-FMA")
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == outputs_digest(tmp_path)
