@@ -151,6 +151,7 @@ class Arbiter:
         self.right_mask = ring.sector(params.avoid_sector_rad) & (ring.sin_yaw < -1e-9)
 
     def _least(self, clearances_m: np.ndarray, mask: np.ndarray) -> float:
+        """The least clearance (m) among the masked sensors; inf when none is masked."""
         return float(np.min(clearances_m[mask])) if bool(mask.any()) else math.inf
 
     def _stopped(self, vectors: dict[str, Vector] | None = None) -> Decision:
@@ -171,7 +172,7 @@ class Arbiter:
 
     def _decide(self, enabled, clearances_m, pose, target, rng) -> Decision:
         p = self.params
-        if clearances_m is None or not enabled or "stop" in enabled and "reverse" not in enabled:
+        if clearances_m is None or not enabled or ("stop" in enabled and "reverse" not in enabled):
             return self._stopped()
         front = self._least(clearances_m, self.front_mask)
         if "reverse" in enabled:
@@ -228,7 +229,6 @@ class Arbiter:
         return {"op": "wheels", "left_mps": speed_mps - half, "right_mps": speed_mps + half}
 
     def _reverse(self, clearances_m, front, pose, target) -> Decision:
-        p = self.params
         if pose is None or target is None:
             return self._stopped()
         bearing = angle_of(go_to_target(pose, (target.x_m, target.y_m)))
@@ -241,7 +241,8 @@ class Arbiter:
                         self._curve(move.speed_mps, move.yaw_sign))
 
     def state(self) -> dict:
-        return {"heading_rad": self.heading_rad, "backoff_side": self.backoff_side, "wander": self.wander.state(), "reverse": self.reverse.state()}
+        return {"heading_rad": self.heading_rad, "backoff_side": self.backoff_side, "wander": self.wander.state(),
+                "reverse": self.reverse.state()}
 
     def restore(self, state: dict) -> None:
         self.heading_rad = float(state["heading_rad"])

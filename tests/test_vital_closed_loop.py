@@ -17,7 +17,6 @@ import textwrap
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from bus.inproc import run_scenario
 from bus.participant import Context, Participant
