@@ -14,7 +14,8 @@ speed_mps}` (vectors in the map frame, rotated by the estimated heading; unit or
 (the number of malformed entries ignored so far). Before `functional/state` is written, while it is
 malformed, without valid readings, or with `goto`/`reverse` enabled but no estimate or target, the
 robot stops. Random numbers: Wander's two uniforms (heading, duration) at each renewal, nothing else.
-Params of `[roles.vital]`: docs/scenario-format.md.
+Params of `[roles.vital]`: docs/scenario-format.md; the scripted driver's own (`path`, `script`, ...)
+may stand beside them and are left to it.
 """
 from __future__ import annotations
 
@@ -39,6 +40,9 @@ _NUMBERS = ("cruise_speed_mps", "min_speed_frac", "slow_down_m", "stop_m", "infl
             "backoff_m")
 _ANGLES = ("front_sector", "avoid_sector", "wander_turn", "reverse_ahead")
 _PARAMS = set(_NUMBERS) | set(KEY_DEFAULTS) | {f"{a}_{u}" for a in _ANGLES for u in ("deg", "rad")}
+#: The scripted driver's fields (layers.scripted), the role's other implementation: a table written for it
+#: is valid here too (and ignored), so a run can be hot-swapped from the scripted tour to the behaviours.
+SCRIPTED_DRIVER_PARAMS = frozenset({"script", "path", "speed_mps", "cyclic"})
 
 
 def _finite(value: Any) -> bool:
@@ -50,7 +54,7 @@ def parse_params(file: str, params: Any, robot: RobotConfig, dt_s: float):
 
     Defaults scale with the robot: L = length_m; cruise min(max_speed, L per second), slow_down 2 L,
     stop L / 4, influence 2.5 L, arrive L / 2. Raises ScenarioError."""
-    t = Fields(file, "roles.vital", params, _PARAMS)
+    t = Fields(file, "roles.vital", params, _PARAMS | SCRIPTED_DRIVER_PARAMS)
     length = robot.length_m
     cruise = t.number("cruise_speed_mps", min(robot.max_speed_mps, length * 1.0), positive=True)
     if cruise > robot.max_speed_mps:

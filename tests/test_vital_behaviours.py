@@ -399,3 +399,12 @@ def test_same_outputs_with_other_cpu_kernels(tmp_path):
     done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, cwd=ROOT)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == outputs_digest(tmp_path)
+
+
+def test_the_scripted_drivers_fields_are_left_to_it(tmp_path):
+    """A [roles.vital] table written for the scripted driver loads here too (a hot-swap needs it)."""
+    from layers import scripted
+    from layers.vital import SCRIPTED_DRIVER_PARAMS
+    assert SCRIPTED_DRIVER_PARAMS == frozenset(scripted._PARAMS)
+    role = setup_role(tmp_path, "speed_mps = 0.085\npath = [{straight_m = 0.4}]")
+    assert step(role, 1, GOOD)["command"]["speed_mps"] == pytest.approx(0.08, rel=0.3)

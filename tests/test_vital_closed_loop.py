@@ -134,6 +134,7 @@ class Observer:
         self.collisions = 0
         self.speeds: list[float] = []
         self.active: list[list[str]] = []
+        self.view_ticks: list[int] = []       # the ticks vital/behaviours was written at
 
     def __call__(self, tick: int, writes: dict) -> None:
         if "world/truth" in writes:
@@ -143,6 +144,7 @@ class Observer:
         if "vital/behaviours" in writes:
             self.speeds.append(float(writes["vital/behaviours"]["speed_mps"]))
             self.active.append(list(writes["vital/behaviours"]["active"]))
+            self.view_ticks.append(tick)
 
 
 def clearance_m(scenario, poses) -> float:
@@ -258,3 +260,39 @@ def test_a_differential_robot_reaches_room3_through_its_door(tmp_path):
     poses = np.array(seen.poses)
     assert seen.collisions == 0 and clearance_m(scenario, poses) > 0.02
     assert np.hypot(*(poses[-1, :2] - np.array(to_room3[-1]))) < 0.05 and poses[-1, 0] > 1.84 + 0.05
+
+
+class WanderOrder(Participant):
+    """A stand-in functional layer that only ever asks for wander + avoid (it reads nothing)."""
+
+    role = "functional"
+    period = 1
+
+    def step(self, tick: int, bb) -> dict:
+        return {"state": {"state": "wandering", "behaviours": ["wander", "avoid"], "goal_index": -1, "goal_m": None,
+                          "reason": "start", "since_tick": 0}}
+
+
+def test_hot_swap_from_the_scripted_driver_to_the_behaviours(tmp_path):
+    """The scripted tour's table runs the behaviours too: swapped at tick 40, vital starts cold from the
+    blackboard, wanders on without collision, and the swapped run is the same twice."""
+    from bus.inproc import Swap
+    text = trinity_scenario(tmp_path, 220, START, "").read_text()
+    text = text.replace('[roles.sequencer]\nimpl = "tests.test_vital_closed_loop:Sequencer"',
+                        '[roles.functional]\nimpl = "tests.test_vital_closed_loop:WanderOrder"')
+    start = text.index("[roles.vital]")
+    end = text.index("[world]")
+    text = text[:start] + ('[roles.vital]\nimpl = "layers.scripted:ScriptedDriver"\nspeed_mps = 0.085\n'
+                           'path = [{straight_m = 0.40}]\n\n') + text[end:]
+    (tmp_path / "scenario.toml").write_text(text)
+    scenario = load_scenario(tmp_path / "scenario.toml")
+    runs = []
+    for _ in range(2):
+        seen = Observer()
+        runs.append(run_scenario(scenario, observer=seen, swaps=[Swap("vital", "layers.vital:Vital", 40)]).fingerprint)
+    poses = np.array(seen.poses)
+    assert runs[0] == runs[1]
+    assert seen.view_ticks[0] == 40                                    # the behaviours' view from the swap on
+    assert seen.collisions == 0 and clearance_m(scenario, poses) > 0.005
+    script_end = 0.40 / 0.085 / 0.05                                   # ~94 ticks: the script would stop there
+    assert np.hypot(*(poses[-1, :2] - poses[int(script_end) + 10, :2])) > 0.05   # but the robot wanders on
