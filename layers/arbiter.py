@@ -18,8 +18,8 @@ import numpy as np
 
 from bus import detmath
 from bus.r250 import R250
-from layers.behaviours import (ZERO, Reverse, SensorRing, Vector, Wander, angle_of, avoid_obstacles, go_to_target,
-                               stop, unit)
+from layers.behaviours import (ZERO, Pose, Reverse, SensorRing, Vector, Wander, angle_of, avoid_obstacles,
+                               go_to_target, stop, unit)
 
 BEHAVIOURS = ("stop", "wander", "avoid", "goto", "reverse")
 
@@ -96,27 +96,28 @@ def fuse(vectors: dict[str, Vector], avoid_weight: float) -> Vector:
     return unit(x, y)
 
 
-def speed_for(p: ArbiterParams, front_m: float, heading_error_rad: float, goal_m: float | None) -> float:
-    """The forward speed (m/s): cruise, lowered near obstacles ahead, in sharp turns and near a final
-    target (goal_m: its distance, None when there is none); 0 when something is within stop_m ahead."""
+def speed_for(p: ArbiterParams, front_m: float, fused: Vector, goal_m: float | None) -> float:
+    """The forward speed (m/s): cruise, lowered near obstacles ahead, in sharp turns (fused: the unit
+    direction, robot frame; its x is the cosine of the heading error) and near a final target (goal_m:
+    its distance, None when there is none); 0 when something is within stop_m ahead."""
     if front_m < p.stop_m:
         return 0.0
     span = p.slow_down_m - p.stop_m
     near = 1.0 if front_m >= p.slow_down_m else (front_m - p.stop_m) / span
-    turning = float(detmath.cos(heading_error_rad))
-    factor = min(near, max(turning, 0.0))
+    factor = min(near, max(fused[0], 0.0))
     if goal_m is not None:
         factor = min(factor, goal_m / p.slow_down_m)
     return p.cruise_speed_mps * max(p.min_speed_frac, min(1.0, factor))
 
 
-def command_for(p: ArbiterParams, speed_mps: float, heading_error_rad: float) -> dict[str, Any]:
-    """A direction (its angle from straight ahead, rad) and a speed -> the world's command."""
+def command_for(p: ArbiterParams, speed_mps: float, fused: Vector) -> dict[str, Any]:
+    """A unit direction (robot frame) and a speed -> the world's command."""
+    heading_error_rad = angle_of(fused)
     if p.kind == "ackermann":
         steer = max(-p.max_steer_rad, min(p.max_steer_rad, p.steer_gain * heading_error_rad))
         return {"op": "drive", "speed_mps": speed_mps, "steer_rad": steer}
     turn = max(-p.max_turn_rate_rad_s, min(p.max_turn_rate_rad_s, p.turn_gain_per_s * heading_error_rad))
-    forward = speed_mps * max(0.0, float(detmath.cos(heading_error_rad)))   # turns on the spot when behind
+    forward = speed_mps * max(0.0, fused[0])            # cos of the error: turns on the spot when behind
     half = turn * p.axle_m / 2
     return {"op": "wheels", "left_mps": forward - half, "right_mps": forward + half}
 
@@ -158,16 +159,19 @@ class Arbiter:
         return Decision(("stop",), {"stop": stop(), **(vectors or {})}, ZERO, 0.0, dict(STOP_COMMAND))
 
     def step(self, enabled: frozenset[str], clearances_m: np.ndarray | None,
-             pose: tuple[float, float, float] | None, target: Target | None, rng: R250) -> Decision:
+             pose: Pose | None, target: Target | None, rng: R250) -> Decision:
         """One tick. enabled: the behaviours `functional/state` enables (unknown -> stop); clearances_m
         (n_sensors,) from SensorRing.clearances_m, None when there are no valid readings; pose: the
-        estimate (x_m, y_m, theta_rad) or None; target: the current target or None."""
+        estimate or None; target: the current target or None."""
         decision = self._decide(enabled, clearances_m, pose, target, rng)
         if "reverse" not in decision.active:
             self.reverse.reset()
         if not decision.blocked:
             self.backoff_side = 0.0
-        self.heading_rad += yaw_rate_of(self.params, decision.command) * self.dt_s
+        if "wander" in decision.active:
+            self.heading_rad += yaw_rate_of(self.params, decision.command) * self.dt_s
+        else:
+            self.wander.reset()
         return decision
 
     def _decide(self, enabled, clearances_m, pose, target, rng) -> Decision:
@@ -183,7 +187,7 @@ class Arbiter:
         vectors: dict[str, Vector] = {}
         goal_m = None
         if needs_target:
-            goal_m = math.sqrt((target.x_m - pose[0]) ** 2 + (target.y_m - pose[1]) ** 2)
+            goal_m = math.sqrt((target.x_m - pose.x_m) ** 2 + (target.y_m - pose.y_m) ** 2)
             if target.final and goal_m <= p.arrive_m:
                 return self._stopped()
             vectors["goto"] = go_to_target(pose, (target.x_m, target.y_m))
@@ -196,24 +200,23 @@ class Arbiter:
         fused = fuse(vectors, p.avoid_weight)
         if fused == ZERO:
             return self._stopped(vectors)
-        error = angle_of(fused)
-        speed = speed_for(p, front, error, goal_m)
+        speed = speed_for(p, front, fused, goal_m)
         rear = self._least(clearances_m, self.rear_mask)
         if self.backoff_side != 0.0 and (front >= p.backoff_m or rear < p.rear_clearance_m):
             self.backoff_side = 0.0
         if speed == 0.0 and self.backoff_side == 0.0 and rear >= p.rear_clearance_m:
-            self.backoff_side = self._free_side(clearances_m, error)
+            self.backoff_side = self._free_side(clearances_m, fused)
         if self.backoff_side != 0.0:
             return Decision(tuple(sorted(vectors)), vectors, fused, -p.backoff_speed_mps,
                             self._curve(-p.backoff_speed_mps, self.backoff_side), blocked=True)
         if speed == 0.0:
             return Decision(tuple(sorted(vectors)), vectors, fused, 0.0, dict(STOP_COMMAND), blocked=True)
-        return Decision(tuple(sorted(vectors)), vectors, fused, speed, command_for(p, speed, error))
+        return Decision(tuple(sorted(vectors)), vectors, fused, speed, command_for(p, speed, fused))
 
-    def _free_side(self, clearances_m: np.ndarray, error_rad: float) -> float:
+    def _free_side(self, clearances_m: np.ndarray, fused: Vector) -> float:
         """The side to swing the nose to: the fused direction's, or where the sensors see more room."""
-        if abs(error_rad) > 0.1:
-            return 1.0 if error_rad > 0 else -1.0
+        if abs(fused[1]) > 0.1:
+            return 1.0 if fused[1] > 0 else -1.0
         capped = np.minimum(clearances_m, self.params.influence_m)
         left = math.fsum(capped[self.left_mask])
         right = math.fsum(capped[self.right_mask])

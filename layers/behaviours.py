@@ -101,16 +101,29 @@ def avoid_obstacles(ring: SensorRing, clearances_m: np.ndarray, influence_m: flo
     return unit(x, y)
 
 
-def go_to_target(pose: tuple[float, float, float], target_m: tuple[float, float]) -> Vector:
-    """GoToTarget: A, the unit vector from the estimated pose (x_m, y_m, theta_rad) to the target."""
-    dx, dy = target_m[0] - pose[0], target_m[1] - pose[1]
-    c, s = float(detmath.cos(pose[2])), float(detmath.sin(pose[2]))
-    return unit(c * dx + s * dy, -s * dx + c * dy)
+@dataclass(frozen=True)
+class Pose:
+    """An estimated pose (m, m, rad) with its heading's cosine and sine, computed once."""
+
+    x_m: float
+    y_m: float
+    theta_rad: float
+    cos: float
+    sin: float
+
+    @classmethod
+    def of(cls, x_m: float, y_m: float, theta_rad: float) -> "Pose":
+        return cls(x_m, y_m, theta_rad, float(detmath.cos(theta_rad)), float(detmath.sin(theta_rad)))
+
+    def to_map(self, v: Vector) -> Vector:
+        """A robot-frame vector in the map frame."""
+        return (self.cos * v[0] - self.sin * v[1], self.sin * v[0] + self.cos * v[1])
 
 
-def bearing_rad(pose: tuple[float, float, float], target_m: tuple[float, float]) -> float:
-    """The target's direction seen from the robot, (-pi, pi], 0 = straight ahead."""
-    return angle_of(go_to_target(pose, target_m))
+def go_to_target(pose: Pose, target_m: tuple[float, float]) -> Vector:
+    """GoToTarget: A, the unit vector from the estimated pose to the target (robot frame)."""
+    dx, dy = target_m[0] - pose.x_m, target_m[1] - pose.y_m
+    return unit(pose.cos * dx + pose.sin * dy, -pose.sin * dx + pose.cos * dy)
 
 
 @dataclass(frozen=True)
@@ -126,7 +139,8 @@ class Wander:
     """Wander: a heading and a duration drawn from R250, followed until the time is up, then drawn again.
 
     The heading lives in the frame of `heading_rad`, the heading the arbiter dead-reckons from its own
-    commands (the robot is not localized while it wanders, so the estimate's heading means nothing).
+    commands while Wander is enabled (the robot is not localized while it wanders, so the estimate's
+    heading means nothing); when Wander is enabled again it draws anew.
     Each renewal draws two uniforms, heading first, then duration.
     """
 
@@ -135,6 +149,10 @@ class Wander:
         self.goal_rad = 0.0
         self.ticks_left = 0
         self.draws = 0
+
+    def reset(self) -> None:
+        """Draw anew at the next step (Wander was inhibited: the old draw's frame is gone)."""
+        self.ticks_left = 0
 
     def step(self, rng: R250, heading_rad: float) -> Vector:
         """One tick: renew the draw when due, then the unit vector toward the drawn heading (robot frame)."""

@@ -24,12 +24,11 @@ from typing import Any
 
 import numpy as np
 
-from bus import detmath
 from bus.errors import ScenarioError
 from bus.keys import GROUND_TRUTH_KEYS, split_key
 from bus.participant import Context, Participant
 from layers.arbiter import BEHAVIOURS, Arbiter, ArbiterParams, Decision, Target
-from layers.behaviours import Reverse, ReverseParams, SensorRing, Wander, WanderParams
+from layers.behaviours import Pose, Reverse, ReverseParams, SensorRing, Wander, WanderParams
 from scenarios.robot import Fields, RobotConfig, robot_config
 
 KEY_DEFAULTS = {"ranges_key": "world/ranges", "estimate_key": "localizer/estimate",
@@ -144,10 +143,10 @@ def _target_of(value: Any) -> Target | None:
     return Target(float(where[0]), float(where[1]), bool(value.get("final", False)))
 
 
-def _pose_of(value: Any) -> tuple[float, float, float]:
+def _pose_of(value: Any) -> Pose:
     if not isinstance(value, dict) or not all(_finite(value.get(k)) for k in ("x_m", "y_m", "theta_rad")):
         raise Malformed("x_m, y_m, theta_rad expected")
-    return (float(value["x_m"]), float(value["y_m"]), float(value["theta_rad"]))
+    return Pose.of(float(value["x_m"]), float(value["y_m"]), float(value["theta_rad"]))
 
 
 def _ranges_of(value: Any, n_sensors: int) -> np.ndarray:
@@ -218,11 +217,10 @@ class Vital(Participant):
                 "dropped": self.dropped}
 
     @staticmethod
-    def _view(decision: Decision, pose) -> dict[str, Any]:
-        """The decision for viewers and tests, its vectors rotated into the map frame."""
-        theta = 0.0 if pose is None else pose[2]
-        c, s = float(detmath.cos(theta)), float(detmath.sin(theta))
-        to_map = lambda v: [c * v[0] - s * v[1], s * v[0] + c * v[1]]  # noqa: E731
+    def _view(decision: Decision, pose: Pose | None) -> dict[str, Any]:
+        """The decision for viewers and tests, its vectors rotated into the map frame (robot frame when
+        there is no estimate)."""
+        to_map = (lambda v: list(v)) if pose is None else (lambda v: list(pose.to_map(v)))  # noqa: E731
         return {"active": list(decision.active),
                 "vectors": {name: to_map(v) for name, v in sorted(decision.vectors.items())},
                 "fused": to_map(decision.fused), "speed_mps": decision.speed_mps}

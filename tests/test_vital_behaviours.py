@@ -18,8 +18,8 @@ from bus.errors import ScenarioError
 from bus.participant import Context, Entry, Snapshot
 from bus.r250 import R250
 from layers.arbiter import Arbiter, Target, command_for, fuse, speed_for
-from layers.behaviours import (Reverse, ReverseParams, SensorRing, Wander, WanderParams, angle_of, avoid_obstacles,
-                               go_to_target, unit)
+from layers.behaviours import (Pose, Reverse, ReverseParams, SensorRing, Wander, WanderParams, angle_of,
+                               avoid_obstacles, go_to_target, unit)
 from layers.vital import Vital, parse_params
 from scenarios.loader import load_scenario
 from scenarios.robot import parse_robot
@@ -90,10 +90,10 @@ def test_avoid_ignores_the_rear_sensors(robot, ring):
 
 
 def test_goto_points_at_the_target():
-    pose = (1.0, 1.0, math.pi / 2)                 # facing +y
+    pose = Pose.of(1.0, 1.0, math.pi / 2)          # facing +y
     assert go_to_target(pose, (1.0, 2.0)) == pytest.approx((1.0, 0.0), abs=1e-12)    # ahead
     assert go_to_target(pose, (0.0, 1.0)) == pytest.approx((0.0, 1.0), abs=1e-12)    # on its left
-    a = go_to_target((0.3, 0.4, 0.7), (1.3, -0.2))
+    a = go_to_target(Pose.of(0.3, 0.4, 0.7), (1.3, -0.2))
     c, s = math.cos(0.7), math.sin(0.7)
     in_map = (c * a[0] - s * a[1], s * a[0] + c * a[1])
     assert in_map == pytest.approx(unit(1.0, -0.6), abs=1e-12)
@@ -163,24 +163,26 @@ def test_defaults_scale_with_the_robot(params, robot):
 
 def test_speed_is_lowered_near_obstacles_and_zero_when_very_close(params):
     p = params[0]
-    cruise = speed_for(p, math.inf, 0.0, None)
-    near = speed_for(p, (p.stop_m + p.slow_down_m) / 2, 0.0, None)
+    ahead = (1.0, 0.0)
+    cruise = speed_for(p, math.inf, ahead, None)
+    near = speed_for(p, (p.stop_m + p.slow_down_m) / 2, ahead, None)
     assert cruise == p.cruise_speed_mps and 0 < near < cruise
-    assert speed_for(p, p.stop_m / 2, 0.0, None) == 0.0
-    assert speed_for(p, math.inf, 1.2, None) < cruise                       # a sharp turn is slower
-    assert speed_for(p, math.inf, 0.0, 0.01) < cruise                       # so is the last metre
+    assert speed_for(p, p.stop_m / 2, ahead, None) == 0.0
+    assert speed_for(p, math.inf, (math.cos(1.2), math.sin(1.2)), None) < cruise                       # a sharp turn is slower
+    assert speed_for(p, math.inf, ahead, 0.01) < cruise                       # so is the last metre
 
 
 def test_direction_becomes_a_clamped_steer_or_wheel_speeds(params):
     p = params[0]
-    left = command_for(p, 0.08, 0.2)
+    toward = lambda a: (math.cos(a), math.sin(a))  # noqa: E731
+    left = command_for(p, 0.08, toward(0.2))
     assert left == {"op": "drive", "speed_mps": 0.08, "steer_rad": pytest.approx(0.2)}
-    assert command_for(p, 0.08, -2.0)["steer_rad"] == -p.max_steer_rad
+    assert command_for(p, 0.08, toward(-2.0))["steer_rad"] == -p.max_steer_rad
     from dataclasses import replace
     diff = replace(p, kind="differential", axle_m=0.05)
-    wheels = command_for(diff, 0.08, 0.3)
+    wheels = command_for(diff, 0.08, toward(0.3))
     assert wheels["op"] == "wheels" and wheels["right_mps"] > wheels["left_mps"] > 0   # turns left
-    behind = command_for(diff, 0.08, 3.0)
+    behind = command_for(diff, 0.08, toward(3.0))
     assert behind["left_mps"] == pytest.approx(-behind["right_mps"])                   # on the spot
 
 
@@ -192,7 +194,7 @@ def make_arbiter(params, ring, dt_s=0.05) -> Arbiter:
 def test_arbiter_enables_and_inhibits(params, ring, robot):
     arb, rng = make_arbiter(params, ring), R250(1)
     clear = ring.clearances_m(ring.max_range_m.copy())
-    pose, target = (1.0, 1.0, 0.0), Target(1.0, 2.0, False)        # target on the left
+    pose, target = Pose.of(1.0, 1.0, 0.0), Target(1.0, 2.0, False)        # target on the left
     go = arb.step(frozenset({"goto", "avoid"}), clear, pose, target, rng)
     assert go.active == ("avoid", "goto") and go.command["steer_rad"] > 0 and go.speed_mps > 0
     assert arb.step(frozenset({"stop", "goto"}), clear, pose, target, rng).command == {"op": "stop"}
@@ -200,7 +202,7 @@ def test_arbiter_enables_and_inhibits(params, ring, robot):
     assert arb.step(frozenset({"goto", "avoid"}), None, pose, target, rng).command == {"op": "stop"}  # no sonar
     back = arb.step(frozenset({"reverse", "avoid", "goto"}), clear, pose, Target(0.0, 1.0, False), rng)
     assert back.active == ("reverse",) and back.speed_mps < 0      # reverse inhibits the others
-    arrived = arb.step(frozenset({"goto", "avoid"}), clear, (1.0, 1.98, 0.0), Target(1.0, 2.0, True), rng)
+    arrived = arb.step(frozenset({"goto", "avoid"}), clear, Pose.of(1.0, 1.98, 0.0), Target(1.0, 2.0, True), rng)
     assert arrived.command == {"op": "stop"}                       # a final target reached: stop
 
 
@@ -230,12 +232,12 @@ def test_reverse_backs_up_in_a_curve_until_the_target_is_ahead(params, robot):
     clear = np.full(16, np.inf)
     speeds = []
     for _ in range(400):
-        decision = arb.step(frozenset({"reverse"}), clear, pose, Target(*target, False), R250(1))
+        decision = arb.step(frozenset({"reverse"}), clear, Pose.of(*pose), Target(*target, False), R250(1))
         speeds.append(decision.speed_mps)
         if decision.speed_mps == 0.0:
             break
         pose = drive(pose, decision.command, robot, 0.05)
-    bearing = angle_of(go_to_target(pose, target))
+    bearing = angle_of(go_to_target(Pose.of(*pose), target))
     assert abs(bearing) <= params[2].ahead_rad and speeds[-1] == 0.0
     assert min(speeds) < 0 and max(speeds) <= 0                   # backwards all the way in the open
     assert math.hypot(pose[0] - 1.0, pose[1] - 1.0) > 0.05         # it moved along a curve
