@@ -103,7 +103,7 @@ def parse_params(file: str, params: Any, robot: RobotConfig, dt_s: float):
     for name, default in KEY_DEFAULTS.items():
         key = params.get(name, default)
         try:
-            split_key(key) if isinstance(key, str) else split_key("")
+            split_key(key if isinstance(key, str) else "")
         except ValueError:
             raise ScenarioError(file, t.field(name), f"{key!r} is not a blackboard key 'role/entry'",
                                 f"write {name} = \"{default}\"") from None

@@ -205,14 +205,14 @@ def test_goto_and_avoid_reach_a_room_through_its_door_around_an_unmapped_box(tmp
 
 
 def test_wander_and_avoid_roam_without_collision(tmp_path):
-    scenario, seen, _ = run_loop(tmp_path, 1000, 'behaviours = ["wander", "avoid"]', BOX_IN_THE_CORRIDOR, seed=2)
+    scenario, seen, _ = run_loop(tmp_path, 1000, 'behaviours = ["wander", "avoid"]', BOX_IN_THE_CORRIDOR, seed=1)
     poses = np.array(seen.poses)
     assert seen.collisions == 0
     assert clearance_m(scenario, poses) > 0.005
     travelled = float(np.sum(np.hypot(*np.diff(poses[:, :2], axis=0).T)))
-    assert travelled > 2.0                                           # it kept moving (~0.065 m/s mean)
+    assert travelled > 2.0                                           # it kept moving (3.1 m, 0.06 m/s mean)
     cells = {(int(x / 0.1), int(y / 0.1)) for x, y in poses[:, :2]}
-    assert len(cells) > 20                                           # and roamed, not circled
+    assert len(cells) > 25                                           # and roamed (38 cells of 10 cm)
     assert any(s < 0 for s in seen.speeds)                           # backing off a wall at least once
 
 
