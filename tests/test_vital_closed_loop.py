@@ -181,8 +181,8 @@ START = (1.15, 0.68, math.pi / 2)             # the middle of the central corrid
 TO_ROOM2 = [[1.15, 1.30], [1.55, 1.49], [1.73, 1.72], [1.73, 2.00], [1.95, 2.20]]
 
 
-def run_loop(tmp_path, ticks, sequencer, world="", seed=3, vital=""):
-    scenario = load_scenario(trinity_scenario(tmp_path, ticks, START, sequencer, vital=vital, seed=seed,
+def run_loop(tmp_path, ticks, sequencer, world="", seed=3, vital="", start=START):
+    scenario = load_scenario(trinity_scenario(tmp_path, ticks, start, sequencer, vital=vital, seed=seed,
                                               world=world))
     observer = Observer()
     result = run_scenario(scenario, observer=observer)
@@ -216,9 +216,11 @@ def test_wander_and_avoid_roam_without_collision(tmp_path):
     assert any(s < 0 for s in seen.speeds)                           # backing off a wall at least once
 
 
-def test_reverse_turns_the_robot_toward_a_target_behind_it(tmp_path):
-    behind = [1.15, 0.30]
-    scenario, seen, _ = run_loop(tmp_path, 250, f'behaviours = ["reverse"]\nwaypoints = [{behind}]')
+def test_reverse_turns_the_robot_toward_a_target_behind_it_in_the_narrow_corridor(tmp_path):
+    """Between room 1's and room 2's walls (46 cm apart) the curve needs a K-turn: back, forward, back."""
+    behind = [1.15, 1.40]
+    scenario, seen, _ = run_loop(tmp_path, 200, f'behaviours = ["reverse"]\nwaypoints = [{behind}]',
+                                 start=(1.15, 1.80, math.pi / 2))
     poses = np.array(seen.poses)
     x, y, theta = poses[-1]
     bearing = math.atan2(behind[1] - y, behind[0] - x) - theta
@@ -226,6 +228,7 @@ def test_reverse_turns_the_robot_toward_a_target_behind_it(tmp_path):
     assert abs(bearing) < math.radians(20.0) + 0.02                  # it ends facing the target
     assert seen.collisions == 0 and clearance_m(scenario, poses) > 0.01
     assert min(seen.speeds) < 0 and seen.speeds[-1] == 0.0           # backed up, then stopped
+    assert max(seen.speeds) > 0                                      # with a forward leg when the rear was near
 
 
 def test_vital_is_deterministic_in_process_and_over_zenoh(tmp_path):
