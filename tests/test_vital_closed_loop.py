@@ -299,3 +299,58 @@ def test_hot_swap_from_the_scripted_driver_to_the_behaviours(tmp_path):
     assert seen.collisions == 0 and clearance_m(scenario, poses) > 0.005
     script_end = 0.40 / 0.085 / 0.05                                   # ~94 ticks: the script would stop there
     assert np.hypot(*(poses[-1, :2] - poses[int(script_end) + 10, :2])) > 0.05   # but the robot wanders on
+
+
+def test_the_pipca_robot_with_default_params_enters_a_room_through_its_door(tmp_path):
+    """The same defaults, scaled from the 30 x 50 cm PIPCA robot (5 m sonars): from the 2 m corridor
+    through a 0.9 m door into room s2, stopping within arrive_m = L / 2 = 25 cm of the goal."""
+    from shapely.geometry import LineString
+    from shapely.ops import unary_union
+
+    from scenarios.robot import robot_config
+    from world.floorplans import pipca
+    from world.participant import footprint_at
+    shipped = (ROOT / "scenarios" / "pipca" / "scenario.toml").read_text()
+    robot_and_sensors = shipped[shipped.index("[robot]"):].replace("start_pose = [3.0, 8.5, 0.0]",
+                                                                     "start_pose = [10.0, 8.5, 0.0]")
+    waypoints = [[12.0, 8.2], [12.0, 7.5], [12.0, 6.5], [12.5, 5.0]]
+    (tmp_path / "plan.dxf").write_bytes((ROOT / "scenarios" / "pipca" / "plan.dxf").read_bytes())
+    (tmp_path / "scenario.toml").write_text(f"""
+[run]
+name = "vital_pipca"
+seed = 3
+dt_s = 0.05
+ticks = 480
+
+[roles.world]
+impl = "world.participant:World"
+
+[roles.sequencer]
+impl = "tests.test_vital_closed_loop:Sequencer"
+behaviours = ["goto", "avoid"]
+waypoints = {waypoints}
+advance_m = 0.6
+
+[roles.vital]
+impl = "layers.vital:Vital"
+estimate_key = "sequencer/estimate"
+state_key = "sequencer/state"
+target_key = "sequencer/target"
+
+[world]
+plan = "plan.dxf"
+wall_height_m = 2.5
+wall_thickness_m = 0.1
+
+{robot_and_sensors}""")
+    scenario = load_scenario(tmp_path / "scenario.toml")
+    seen = Observer()
+    run_scenario(scenario, observer=seen)
+    poses = np.array(seen.poses)
+    robot = robot_config(scenario)
+    walls = unary_union([LineString(w) for w in pipca().walls])
+    least = min(footprint_at(robot, tuple(p)).distance(walls) - 0.05 for p in poses)
+    assert seen.collisions == 0 and least > 0.03
+    assert np.hypot(*(poses[-1, :2] - np.array(waypoints[-1]))) < 0.25 + 0.02
+    assert poses[-1, 1] < 7.5 - 0.5 and seen.active[-1] == ["stop"]        # inside the room, stopped
+    assert max(seen.speeds) > 0.4                                          # cruising near 0.5 m/s (L/s)
