@@ -15,6 +15,7 @@ and `run.rrd` (the Rerun view). Every MCAP segment, profile "simrob", holds:
 * one uncompressed chunk per tick (per flush): a crash loses at most the tick being written.
 
 Modules: writer (RunWriter), reader (RunReader), playback (Playback participant), replay (replay),
-rerun_view (RerunLogger, RerunSink, rrd_from_recording), cli_support (replay/inspect/view commands),
+rerun_view (RerunLogger, RerunSink, rrd_from_recording), rerun_control (the control entries), rerun_blueprint
+(the layout), rerun_style (colours), cli_support (replay/inspect/view commands),
 mcap_stream (the MCAP encoder), layout (names and constants), errors, synthetic (test/bench data).
 """

@@ -3,8 +3,10 @@ from __future__ import annotations
 
 import hashlib
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -54,9 +56,11 @@ class SyntheticTick:
     fingerprint: bytes
 
 
-def ticks(count: int, particles: int = 200, rays: int = 16, dt_s: float = 0.05):
+def ticks(count: int, particles: int = 200, rays: int = 16, dt_s: float = 0.05,
+          extra: Callable[[int], dict[str, Any]] | None = None):
     """`count` SyntheticTicks of a robot moving on a circle: world/truth, world/ranges every tick,
-    localizer/estimate and localizer/particles (particles, 4) every other tick; the chain is SHA-256."""
+    localizer/estimate and localizer/particles (particles, 4) every other tick, and whatever
+    `extra(tick)` returns {"role/entry": value} (replacing those of the same key); the chain is SHA-256."""
     chain = bytes(32)
     seqs: dict[str, int] = {}
     base = np.linspace(0.0, 1.0, particles * 4).reshape(particles, 4)
@@ -69,6 +73,8 @@ def ticks(count: int, particles: int = 200, rays: int = 16, dt_s: float = 0.05):
             values["localizer/estimate"] = {"x_m": pose[0] + 0.01, "y_m": pose[1], "theta_rad": pose[2],
                                             "probability": 0.5, "dispersion_m": 0.1}
             values["localizer/particles"] = base + 0.001 * tick
+        if extra is not None:
+            values.update(extra(tick))
         writes = []
         for key in sorted(values):
             seqs[key] = seqs.get(key, 0) + 1

@@ -10,11 +10,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from recorder import synthetic
-from recorder.rerun_view import probability_colors, rrd_from_recording
+from recorder.rerun_view import rrd_from_recording
 from recorder.writer import RunWriter
 from scenarios.loader import SCENARIOS_DIR, load_scenario
 
@@ -86,17 +85,13 @@ def test_rrd_holds_maps_poses_particles_rays_and_metrics(rrd):
     assert printed.returncode == 0, printed.stderr
     if importlib.util.find_spec("world.participant") is not None:
         assert "/world/mesh" in printed.stdout
-    for path in ("/world/robot/footprint", "/world/map/walls", "/world/map/regions", "/world/robot/truth", "/world/robot/estimate",
-                 "/world/localizer/particles", "/world/rays/world/ranges", "/metrics/error_m",
-                 "/metrics/probability", "/metrics/dispersion_m", "/status/events/fault"):
+    for path in ("/world/robot/footprint", "/world/map/walls", "/map/walls", "/map/regions", "/world/robot/truth",
+                 "/world/robot/estimate", "/map/truth/pose", "/map/truth/trail/0000", "/map/estimate/pose",
+                 "/map/particles", "/world/localizer/particles", "/map/rays/hits", "/world/rays",
+                 "/plots/error/position_cm", "/plots/confidence/probability", "/plots/dispersion/dispersion_cm",
+                 "/log/fault"):
         assert path in printed.stdout, path
-    assert "/status/notes" not in printed.stdout  # nothing had to be left out
-
-
-def test_particle_colours_run_from_blue_to_red():
-    colors = probability_colors(np.array([0.1, 0.5, 0.9]))
-    assert colors[0].tolist() == [0, 40, 255] and colors[2].tolist() == [255, 40, 0]
-    assert colors[1, 0] == 127
+    assert "/log/notes" not in printed.stdout  # nothing had to be left out
 
 
 def test_a_run_can_log_to_an_rrd_as_it_goes(tmp_path):
@@ -110,4 +105,4 @@ def test_a_run_can_log_to_an_rrd_as_it_goes(tmp_path):
     sink.close({"ticks": 10})
     printed = run_rerun("rrd", "print", str(tmp_path / "live.rrd"))
     assert printed.returncode == 0, printed.stderr
-    assert "/world/localizer/particles" in printed.stdout and "/metrics/probability" in printed.stdout
+    assert "/map/particles" in printed.stdout and "/plots/confidence/probability" in printed.stdout
