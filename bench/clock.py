@@ -149,6 +149,7 @@ def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="simrob bench clock", description=__doc__)
     parser.add_argument("--ticks", type=int, default=2000)
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--png", type=Path, default=None, help="also draw the numbers as a PNG figure here")
     parser.add_argument("--bare-client", nargs=2, metavar=("ENDPOINT", "INDEX"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.bare_client:
@@ -163,6 +164,9 @@ def main(argv: list[str]) -> int:
     report = {"participants": ROLES, "ticks": args.ticks, "bare_barrier_ticks_per_s": bare,
               "zenoh_ticks_per_s": zenoh_rate, "inproc_ticks_per_s": inproc,
               "zenoh_over_bare": zenoh_rate / bare, "inproc_over_bare": inproc / bare}
+    if args.png is not None:
+        from bench.figures import write
+        write("clock", report, args.png)
     if args.json:
         print(json.dumps(report))
     else:

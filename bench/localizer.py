@@ -87,9 +87,13 @@ def measure(sizes=SIZES) -> dict:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="simrob bench localizer", description=__doc__)
     parser.add_argument("--json", action="store_true", help="print the numbers as JSON")
+    parser.add_argument("--png", type=Path, default=None, help="also draw the numbers as a PNG figure here")
     parser.add_argument("--particles", type=int, nargs="+", default=list(SIZES), help="particle counts")
     args = parser.parse_args(argv)
     result = measure(tuple(args.particles))
+    if args.png is not None:
+        from bench.figures import write
+        write("localizer", result, args.png)
     if args.json:
         print(json.dumps(result, indent=2))
         return 0

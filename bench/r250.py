@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 import math
 import time
 from collections.abc import Callable
@@ -93,11 +94,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="simrob bench r250", description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--words", type=int, default=4_000_000, help="words per vectorised draw")
+    parser.add_argument("--png", type=Path, default=None, help="also draw the numbers as a PNG figure here")
     parser.add_argument("--normals", type=int, default=1_000_000, help="normals per vectorised draw")
     args = parser.parse_args(argv)
     if args.words < 1 or args.normals < 2:
         parser.error("--words must be >= 1 and --normals >= 2")
     result = measure(args.words, args.normals)
+    if args.png is not None:
+        from bench.figures import write
+        write("r250", result, args.png)
     if args.json:
         print(json.dumps(result))
         return 0

@@ -104,6 +104,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", default=None,
                         help="scenario for the slow-down of a full run (default: trinity, else counters)")
     parser.add_argument("--run-ticks", type=int, default=600, help="length of the full run (default 600 ticks)")
+    parser.add_argument("--png", type=Path, default=None, help="also draw the numbers as a PNG figure here")
     parser.add_argument("--json", action="store_true", help="print a JSON object as the last line")
     args = parser.parse_args(argv)
     result = {"writer": writer_speed(args.ticks, args.particles, args.rays, args.repeats)}
@@ -127,6 +128,9 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['with_s']:.3f} s with: slow-down x{r['slowdown']:.3f} "
               f"({'same' if r['same_fingerprint'] else 'DIFFERENT'} fingerprint); the MCAP writer itself: "
               f"{r['writer_us_per_tick']:.0f} us/tick, {r['writer_share']:.1%} of the run without recorder")
+    if args.png is not None:
+        from bench.figures import write
+        write("recorder", result, args.png)
     if args.json:
         print(json.dumps(result, sort_keys=True))
     return 0

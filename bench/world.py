@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 import math
 import os
 import time
@@ -98,6 +99,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", action="store_true", help="print the numbers as one JSON object on the last line")
     parser.add_argument("--rays", type=int, default=40_000, help="rays per batch (default 40000)")
     parser.add_argument("--baseline-rays", type=int, default=2_000, help="rays for the pure-Python caster")
+    parser.add_argument("--png", type=Path, default=None, help="also draw the numbers as a PNG figure here")
     parser.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
     args = parser.parse_args(argv)
     if not args.all_cores and hasattr(os, "sched_setaffinity"):
@@ -108,8 +110,12 @@ def main(argv: list[str] | None = None) -> int:
               f"(Embree alone {r['embree_only_rays_per_s'] / 1e6:.2f} M), pure-Python ray_triangle "
               f"{r['baseline_rays_per_s'] / 1e3:.1f} k rays/s: x{r['ratio']:.0f}; same hits: {r['same_hits_as_baseline']}, "
               f"max distance difference {r['max_distance_difference_m']:.1e} m")
+    report = {"bench": "world", "one_core": not args.all_cores, "results": results}
+    if args.png is not None:
+        from bench.figures import write
+        write("world", report, args.png)
     if args.json:
-        print(json.dumps({"bench": "world", "one_core": not args.all_cores, "results": results}))
+        print(json.dumps(report))
     return 0
 
 

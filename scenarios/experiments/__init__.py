@@ -1,8 +1,9 @@
 """The thesis's localizer experiments (§7.1) run on our stack and printed beside its Tables 7.1–7.7.
 
 `simrob experiment NAME [--seeds N] [--jobs N] [--json] [--impl thesis|amcl] [--ticks N] [--png PATH]`
-with NAME one of localize-global, localize-local-pipca, relocalize, localize-dynamic, figure-7-4 (which
-also saves the series as PATH with the suffix .rrd for Rerun).
+with NAME one of localize-global, localize-local-pipca, relocalize, localize-dynamic, figure-7-4; --png
+writes the experiment's figure (scenarios.experiments.figures), figure-7-4 always (by default under
+runs/experiments/) and also its series as PATH with the suffix .rrd for Rerun.
 """
 from __future__ import annotations
 
@@ -266,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", action="store_true", help="print every run's metrics as JSON")
     parser.add_argument("--impl", choices=("thesis", "amcl"), default="thesis")
     parser.add_argument("--ticks", type=int, default=None, help="override the run length")
-    parser.add_argument("--png", type=Path, default=None, help="where figure-7-4 writes its PNG")
+    parser.add_argument("--png", type=Path, default=None, help="write the experiment's figure (PNG) here")
     parser.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                         help="set a [roles.localizer] parameter in every run (TOML value), e.g. selection_power=1")
     args = parser.parse_args(argv)
@@ -276,22 +277,30 @@ def main(argv: list[str] | None = None) -> int:
         overrides = parse_params(args.param)
     except ValueError as error:
         parser.error(str(error))
+    if args.png is not None:
+        from scenarios.experiments.figures import FIGURES
+        if args.name not in FIGURES:
+            parser.error(f"--png: experiment {args.name} has no figure yet (scenarios.experiments.figures)")
     make_jobs, report = EXPERIMENTS[args.name]
     jobs = [{**job, "params": {**job["params"], **overrides}} for job in make_jobs(args)]
     check_jobs(jobs)
     results = run_all(jobs, args.jobs, progress=not args.json and sys.stderr.isatty())
     if args.json:
-        print(json.dumps([{"job": r["job"], "metrics": r["metrics"]} for r in results], indent=2))
+        print(json.dumps([{k: r[k] for k in ("job", "metrics", "series") if k in r} for r in results], indent=2))
     else:
         print(f"experiment {args.name}, implementation {args.impl}")
         print("\n".join(report(results)))
-    if args.name == "figure-7-4":
-        from scenarios.experiments.plot import figure_7_4, rerun_series
-        path = args.png or Path(os.getcwd()) / "runs" / "experiments" / f"figure-7-4-{args.impl}.png"
-        scale = math.hypot(2.48, 2.48)            # the error is normalised by Trinity's diagonal
-        figure_7_4(results[0]["series"], scale, path,
-                   f"Trinity, 500 particles, {args.impl}: real error and particle probability per cycle")
-        rrd = rerun_series(results[0]["series"], scale, path.with_suffix(".rrd"), f"figure-7-4-{args.impl}")
+    path = args.png
+    if path is None and args.name == "figure-7-4":
+        path = Path(os.getcwd()) / "runs" / "experiments" / f"figure-7-4-{args.impl}.png"
+    if path is not None:
+        from scenarios.experiments.figures import write
+        write(args.name, results, path)
         if not args.json:
-            print(f"PNG: {path}\nRerun: {rrd}")
+            print(f"PNG: {path}")
+    if args.name == "figure-7-4":
+        from scenarios.experiments.series_rrd import rerun_series
+        rrd = rerun_series(results[0]["series"], path.with_suffix(".rrd"), f"figure-7-4-{args.impl}")
+        if not args.json:
+            print(f"Rerun: {rrd}")
     return 0

@@ -1,0 +1,111 @@
+"""Figures of the benchmarks, drawn with matplotlib at A4 width from the JSON each bench prints.
+
+`FIGURES[name](result) -> Figure` per `simrob bench` name; `write(name, result, path)` saves the PNG
+(`simrob bench NAME --png PATH`). Every number drawn is a field of `result`; speeds are shown against the
+baseline measured in the same run (the ratio over each bar), since absolute numbers vary with the machine.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+from matplotlib.figure import Figure
+
+from scenarios import plotting
+
+FIGURES: dict[str, Callable[[dict], Figure]] = {}
+
+
+def figure_of(name: str):
+    def register(fn: Callable[[dict], Figure]) -> Callable[[dict], Figure]:
+        FIGURES[name] = fn
+        return fn
+    return register
+
+
+def write(name: str, result: dict, path: str | Path) -> Path:
+    """Draw bench `name`'s figure from its JSON result and save it as PNG at `path`."""
+    return plotting.save(FIGURES[name](result), path)
+
+
+@figure_of("clock")
+def clock(result: dict) -> Figure:
+    fig, (ax,) = plotting.figure(1, 1, height_in=2.4)
+    plotting.ratio_bars(ax, ["bare Zenoh barrier", "framework over Zenoh", "framework in-process"],
+                        [result["bare_barrier_ticks_per_s"], result["zenoh_ticks_per_s"], result["inproc_ticks_per_s"]],
+                        "ticks per second")
+    ax.set_title(f"Lockstep clock, {result['participants']} participants doing no work, {result['ticks']} ticks "
+                 "(ratio to the bare barrier)")
+    return fig
+
+
+@figure_of("world")
+def world(result: dict) -> Figure:
+    rows = result["results"]
+    fig, axes = plotting.figure(1, len(rows), height_in=2.6)
+    for ax, r in zip(axes, rows):
+        plotting.ratio_bars(ax, ["pure-Python\nray_triangle", "batched\n(ours)", "Embree\nalone"],
+                            [r["baseline_rays_per_s"], r["batched_rays_per_s"], r["embree_only_rays_per_s"]],
+                            "rays per second", log=True)
+        ax.set_title(f"{r['world']}: {r['triangles']} triangles")
+    fig.suptitle("Range-sensor ray casting (ratio to the pure-Python caster)", fontsize=9.5)
+    return fig
+
+
+@figure_of("localizer")
+def localizer(result: dict) -> Figure:
+    rows = result["rows"]
+    n = [r["particles"] for r in rows]
+    fig, (a, b) = plotting.figure(1, 2, height_in=2.7)
+    a.plot(n, [r["table_beams_per_s"] for r in rows], "o-", color=plotting.OURS, label="range table")
+    a.plot(n, [r["exact_beams_per_s"] for r in rows], "s--", color=plotting.THESIS, label="exact ray cast")
+    a.set_ylabel("simulated beams per second")
+    a.set_title("beams/s (table / exact: " + ", ".join(f"{r['speedup']:.0f}x" for r in rows) + ")")
+    for key, style, color, label in (("thesis_updates_per_s", "o-", plotting.OURS, "thesis MCL, table"),
+                                     ("thesis_exact_updates_per_s", "s--", plotting.THESIS, "thesis MCL, exact"),
+                                     ("amcl_updates_per_s", "^-", plotting.THIRD, "AMCL, table")):
+        b.plot(n, [r[key] for r in rows], style, color=color, label=label)
+    b.set_ylabel("filter updates per second")
+    b.set_title("cost as the particles grow")
+    for ax in (a, b):
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xticks(n, [str(v) for v in n], minor=False)
+        ax.minorticks_off()
+        ax.set_xlabel("particles")
+        ax.legend()
+    fig.suptitle(f"Localizer on the {result['map']} plan ({result['segments']} segments, "
+                 f"{result['rays_per_particle']} beams per particle)", fontsize=9.5)
+    return fig
+
+
+@figure_of("recorder")
+def recorder(result: dict) -> Figure:
+    w, r = result["writer"], result.get("run", {})
+    fig, (a, b) = plotting.figure(1, 2, height_in=2.5)
+    plotting.ratio_bars(a, ["flush every\n100 ticks", "flush every\ntick"],
+                        [w["ticks_per_s"] * w["flush_per_tick_vs_every_100"], w["ticks_per_s"]], "ticks written per second")
+    a.set_title(f"MCAP writer: {w['messages_per_s']:.0f} messages/s, {w['mb_per_s']:.1f} MB/s")
+    if "without_s" in r:
+        plotting.ratio_bars(b, ["run without\nrecorder", "run with\nrecorder"], [r["without_s"], r["with_s"]],
+                            "CPU seconds")
+        b.set_title(f"{r['scenario']}, {r['ticks']} ticks: slow-down x{r['slowdown']:.3f}")
+    else:
+        b.set_axis_off()
+        b.text(0.5, 0.5, f"run slow-down not measured:\n{r.get('error', '?')}", ha="center", va="center", wrap=True)
+    return fig
+
+
+@figure_of("r250")
+def r250(result: dict) -> Figure:
+    fig, (a, b) = plotting.figure(1, 2, height_in=2.6)
+    plotting.ratio_bars(a, ["scalar ring", "R250.next_word", "vectorised"],
+                        [result["scalar_words_per_s"], result["api_next_word_per_s"], result["words_per_s"]],
+                        "words per second", log=True)
+    a.set_title("uniform words")
+    plotting.ratio_bars(b, ["scalar polar", "R250.normal", "vectorised"],
+                        [result["scalar_normals_per_s"], result["api_normal_per_s"], result["normals_per_s"]],
+                        "normals per second", log=True)
+    b.set_title("Gaussian normals")
+    fig.suptitle("R250 generator (ratio to the scalar baseline)", fontsize=9.5)
+    return fig

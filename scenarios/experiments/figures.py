@@ -1,0 +1,200 @@
+"""Figures of the experiments (ours against the thesis's tables), drawn with matplotlib at A4 width.
+
+The API: `FIGURES[name](results) -> matplotlib Figure`, one function per `simrob experiment` name, taking
+the experiment's JSON results (the list `--json` prints: `[{"job": {...}, "metrics": {...}, "series"?:
+{...}}, ...]`); `write(name, results, path)` saves it as PNG. A new experiment plugs in with
+
+    @figure_of("navigate")
+    def navigate(results: list[dict]) -> Figure: ...
+
+using scenarios.plotting (figure(), paired_bars(), save()) for the shared size and style, and
+`simrob experiment NAME --png PATH` then writes its figure. Every value drawn comes from `results` (plus
+the thesis's tables in scenarios.experiments.thesis), so a figure redrawn from a saved JSON is the same.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from scenarios import plotting
+from scenarios.experiments import thesis
+
+FIGURES: dict[str, Callable[[list[dict]], Figure]] = {}
+THESIS_FIG_7_4_LOCALIZED_CYCLE = 346
+
+
+def figure_of(name: str):
+    """Register `fn(results) -> Figure` as the figure of experiment `name`."""
+    def register(fn: Callable[[list[dict]], Figure]) -> Callable[[list[dict]], Figure]:
+        FIGURES[name] = fn
+        return fn
+    return register
+
+
+def write(name: str, results: list[dict], path: str | Path) -> Path:
+    """Draw experiment `name`'s figure from its JSON results and save it as PNG at `path`."""
+    if name not in FIGURES:
+        raise KeyError(f"no figure for experiment {name!r}; known: {', '.join(sorted(FIGURES))}")
+    return plotting.save(FIGURES[name](results), path)
+
+
+def spread(values: list[Any]) -> tuple[float, float]:
+    """(mean, standard deviation) of the values that are not None; NaN, NaN when there are none."""
+    vals = [float(v) for v in values if v is not None]
+    if not vals:
+        return math.nan, math.nan
+    return float(np.mean(vals)), float(np.std(vals))
+
+
+def rows_of(results: list[dict], set_name: Any) -> list[dict]:
+    return [r["metrics"] for r in results if r["job"]["set"] == set_name]
+
+
+def success_percent(rows: list[dict], key: str = "localized") -> float:
+    return 100.0 * sum(bool(m[key]) for m in rows) / len(rows) if rows else math.nan
+
+
+def _sets(results: list[dict], order: tuple) -> list:
+    present = {r["job"]["set"] for r in results}
+    return [s for s in order if s in present]
+
+
+def _title(fig: Figure, text: str, results: list[dict]) -> None:
+    runs = len(results)
+    impl = results[0]["job"].get("impl", "?") if results else "?"
+    fig.suptitle(f"{text} ({impl}, {runs} runs; thesis: 10 runs per set)", fontsize=9.5)
+
+
+@figure_of("localize-global")
+def localize_global(results: list[dict]) -> Figure:
+    """Tables 7.1-7.3: success rate, cycles to localize and error after localizing per particle count."""
+    sets = _sets(results, (100, 500, 1000))
+    fig, (a, b, c) = plotting.figure(1, 3)
+    labels = [str(n) for n in sets]
+    ours = {n: rows_of(results, n) for n in sets}
+    th = {n: [t for t in thesis.GLOBAL[n] if t is not None] for n in sets}
+    plotting.paired_bars(a, labels, [success_percent(ours[n]) for n in sets],
+                         [100 * thesis.GLOBAL_MEANS[n][6] for n in sets], "localized runs [%]")
+    a.set_ylim(0, 105)
+    a.set_title("success rate")
+    a.legend(loc="lower right")
+    cyc = [spread([m["cycles_to_localize"] for m in ours[n]]) for n in sets]
+    tcyc = [spread([t[0] for t in th[n]]) for n in sets]
+    plotting.paired_bars(b, labels, [v[0] for v in cyc], [v[0] for v in tcyc], "cycles to localize",
+                         [v[1] for v in cyc], [v[1] for v in tcyc])
+    b.set_title("cycles to localize")
+    err = [spread([m.get("error_mean_cm") for m in ours[n] if m["localized"]]) for n in sets]
+    terr = [spread([t[1] for t in th[n]]) for n in sets]
+    plotting.paired_bars(c, labels, [v[0] for v in err], [v[0] for v in terr], "real error [cm]",
+                         [v[1] for v in err], [v[1] for v in terr])
+    c.set_title("error after localizing")
+    for ax in (a, b, c):
+        ax.set_xlabel("particles")
+    _title(fig, "Global localization in Trinity, mean and spread over seeds", results)
+    return fig
+
+
+@figure_of("localize-local-pipca")
+def localize_local_pipca(results: list[dict]) -> Figure:
+    """§7.1.1: PIPCA from a known start, our means (spread over seeds) beside the thesis's."""
+    return _known_start(results, thesis.LOCAL_PIPCA, "PIPCA, known start, 100 particles")
+
+
+def _known_start(results: list[dict], ref: dict, title: str) -> Figure:
+    rows = [r["metrics"] for r in results]
+    ok = [m for m in rows if m["localized"]]
+    fig, axes = plotting.figure(1, 4)
+    panels = (("error_cm", "real error [cm]", [m["error_all_mean_cm"] for m in rows], 1.0),
+              ("probability", "probability", [m.get("probability") for m in ok], 1.0),
+              ("dispersion_cm", "dispersion [cm]", [m.get("dispersion_cm") for m in ok], 1.0),
+              ("grouped", "grouped share", [m.get("grouped") for m in ok], 1.0))
+    for ax, (key, label, values, _) in zip(axes, panels):
+        mean, std = spread(values)
+        plotting.paired_bars(ax, [""], [mean], [ref[key]], label, [std], None)
+        ax.set_title(label.split(" [")[0])
+        ax.set_xticks([])
+    axes[0].legend(loc="lower left")
+    _title(fig, title, results)
+    return fig
+
+
+@figure_of("relocalize")
+def relocalize(results: list[dict]) -> Figure:
+    """Table 7.4: cycles to relocalize from ten wrong poses, per particle count."""
+    sets = _sets(results, (100, 500, 1000))
+    fig, (a, b) = plotting.figure(1, 2)
+    labels = [str(n) for n in sets]
+    ours = {n: rows_of(results, n) for n in sets}
+    plotting.paired_bars(a, labels, [success_percent(ours[n], "cycles_to_correct") for n in sets],
+                         [100.0] * len(sets), "relocalized runs [%]")
+    a.set_ylim(0, 105)
+    a.set_title("success rate")
+    a.legend(loc="lower right")
+    cyc = [spread([m["cycles_to_correct"] for m in ours[n]]) for n in sets]
+    tcyc = [spread(thesis.RELOCALIZE[n]) for n in sets]
+    plotting.paired_bars(b, labels, [v[0] for v in cyc], [v[0] for v in tcyc], "cycles to relocalize",
+                         [v[1] for v in cyc], [v[1] for v in tcyc])
+    b.set_title("cycles to relocalize (mean, spread over poses)")
+    for ax in (a, b):
+        ax.set_xlabel("particles")
+    _title(fig, "Relocalization from a wrong pose believed at 99 %", results)
+    return fig
+
+
+@figure_of("localize-dynamic")
+def localize_dynamic(results: list[dict]) -> Figure:
+    """Tables 7.5-7.7: success, cycles to localize and relocalizations per dynamic level (500 particles)."""
+    levels = _sets(results, (1, 2, 3))
+    fig, (a, b, c) = plotting.figure(1, 3)
+    labels = [f"level {n}" for n in levels]
+    ours = {n: rows_of(results, n) for n in levels}
+    th = {n: [t for t in thesis.DYNAMIC[n] if t is not None] for n in levels}
+    plotting.paired_bars(a, labels, [success_percent(ours[n]) for n in levels],
+                         [100 * thesis.DYNAMIC_MEANS[n][4] for n in levels], "localized runs [%]")
+    a.set_ylim(0, 105)
+    a.set_title("success rate")
+    a.legend(loc="upper right")
+    cyc = [spread([m["cycles_to_localize"] for m in ours[n]]) for n in levels]
+    tcyc = [spread([t[0] for t in th[n]]) for n in levels]
+    plotting.paired_bars(b, labels, [v[0] for v in cyc], [v[0] for v in tcyc], "cycles to localize",
+                         [v[1] for v in cyc], [v[1] for v in tcyc])
+    b.set_title("cycles to localize")
+    rel = [spread([m.get("relocalizations") for m in ours[n] if m["localized"]]) for n in levels]
+    trel = [spread([t[1] for t in th[n]]) for n in levels]
+    plotting.paired_bars(c, labels, [v[0] for v in rel], [v[0] for v in trel], "relocalizations per run",
+                         [v[1] for v in rel], [v[1] for v in trel])
+    c.set_title("relocalizations")
+    _title(fig, "Localization among unmapped obstacles, 500 particles", results)
+    return fig
+
+
+@figure_of("figure-7-4")
+def figure_7_4(results: list[dict]) -> Figure:
+    """Fig. 7.4: real error [cm] and the particles' max/min probability per cycle, on their own axes; the
+    cycle at which we localized and the thesis's (346) marked."""
+    result = results[0]
+    s, m = result["series"], result["metrics"]
+    fig, (top, bottom) = plotting.figure(2, 1, height_in=3.6, sharex=True)
+    top.plot(s["tick"], [100 * e for e in s["error_m"]], color=plotting.THIRD, lw=1.0, label="real error")
+    top.set_ylabel("real error [cm]")
+    top.set_yscale("symlog", linthresh=10)
+    bottom.plot(s["tick"], s["p_max"], color=plotting.OURS, lw=1.0, label="max probability")
+    bottom.plot(s["tick"], s["p_min"], color="#2a9d4a", lw=1.0, label="min probability")
+    bottom.set_ylabel("particle probability")
+    bottom.set_ylim(0, 1.02)
+    bottom.set_xlabel("cycle (tick)")
+    first = m.get("cycles_to_localize")
+    for ax in (top, bottom):
+        if first is not None:
+            ax.axvline(s["tick"][first], color=plotting.OURS, ls="-", lw=0.9,
+                       label=f"ours localized (cycle {int(s['tick'][first])})")
+        ax.axvline(THESIS_FIG_7_4_LOCALIZED_CYCLE, color="#666666", ls="--", lw=0.9,
+                   label=f"thesis localized (cycle {THESIS_FIG_7_4_LOCALIZED_CYCLE})")
+        ax.legend(loc="upper right", ncols=2)
+    impl = result["job"].get("impl", "?")
+    fig.suptitle(f"Fig. 7.4: Trinity, 500 particles, {impl}: error and particle probability per cycle", fontsize=9.5)
+    return fig
