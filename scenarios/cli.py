@@ -349,6 +349,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cli_support.run_inspect)
     p = cli_support.add_view_arguments(sub.add_parser("view", help="open a recording in the Rerun viewer"))
     p.set_defaults(func=cli_support.run_view)
+    from scenarios import report
+    report.add_arguments(sub.add_parser("report", help="a one-page HTML summary of a recorded run (with PNGs)"))
 
     p = sub.add_parser("chaos", help="kill, freeze and restart every part of a local run; a table of outcomes")
     p.add_argument("scenario", nargs="?", default="counters")
