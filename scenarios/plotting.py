@@ -20,6 +20,9 @@ STYLE = {"font.size": 9, "axes.titlesize": 9.5, "axes.labelsize": 9, "legend.fon
          "axes.spines.top": False, "axes.axisbelow": True, "axes.spines.right": False, "savefig.dpi": DPI, "figure.dpi": DPI}
 
 
+matplotlib.rcParams.update(STYLE)     # every artist, also those added after figure(), gets the A4 sizes
+
+
 def figure(rows: int = 1, cols: int = 1, height_in: float = 2.6, **kwargs) -> tuple[Figure, list]:
     """A figure A4_TEXT_WIDTH_IN wide and its axes as a flat list."""
     with plt.rc_context(STYLE):

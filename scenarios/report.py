@@ -103,6 +103,7 @@ def _series_figure(series: RunSeries, dt_s: float, path: Path) -> Path:
         bottom.plot(e[:, 0] * dt_s, e[:, 4], color=_hex(style.PLAN), lw=1.0)
     top.set_ylabel("pose error [cm]")
     top.set_yscale("symlog", linthresh=10)
+    top.set_yticks([0, 5, 10, 100], ["0", "5", "10", "100"])
     bottom.set_ylabel("probability")
     bottom.set_ylim(0, 1.02)
     bottom.set_xlabel("simulated time [s]")

@@ -14,6 +14,7 @@ the thesis's tables in scenarios.experiments.thesis), so a figure redrawn from a
 from __future__ import annotations
 
 import math
+from collections import Counter
 from pathlib import Path
 from typing import Any, Callable
 
@@ -64,9 +65,14 @@ def _sets(results: list[dict], order: tuple) -> list:
 
 
 def _title(fig: Figure, text: str, results: list[dict]) -> None:
-    runs = len(results)
+    """The title, and one legend (ours with its implementation and number of runs, the thesis's) under the panels."""
     impl = results[0]["job"].get("impl", "?") if results else "?"
-    fig.suptitle(f"{text} ({impl}, {runs} runs; thesis: 10 runs per set)", fontsize=9.5)
+    per_set = max(Counter(str(r["job"]["set"]) for r in results).values()) if results else 0
+    fig.suptitle(text)
+    handles, _ = fig.axes[0].get_legend_handles_labels()
+    fig.legend(handles, [f"ours ({'thesis MCL' if impl == 'thesis' else impl.upper()}, {per_set} runs per set)",
+                         "thesis (10 runs per set)"],
+               loc="outside lower center", ncols=2)
 
 
 @figure_of("localize-global")
@@ -81,7 +87,6 @@ def localize_global(results: list[dict]) -> Figure:
                          [100 * thesis.GLOBAL_MEANS[n][6] for n in sets], "localized runs [%]")
     a.set_ylim(0, 105)
     a.set_title("success rate")
-    a.legend(loc="lower right")
     cyc = [spread([m["cycles_to_localize"] for m in ours[n]]) for n in sets]
     tcyc = [spread([t[0] for t in th[n]]) for n in sets]
     plotting.paired_bars(b, labels, [v[0] for v in cyc], [v[0] for v in tcyc], "cycles to localize",
@@ -94,7 +99,7 @@ def localize_global(results: list[dict]) -> Figure:
     c.set_title("error after localizing")
     for ax in (a, b, c):
         ax.set_xlabel("particles")
-    _title(fig, "Global localization in Trinity, mean and spread over seeds", results)
+    _title(fig, "Global localization in Trinity (mean, spread over seeds)", results)
     return fig
 
 
@@ -117,7 +122,6 @@ def _known_start(results: list[dict], ref: dict, title: str) -> Figure:
         plotting.paired_bars(ax, [""], [mean], [ref[key]], label, [std], None)
         ax.set_title(label.split(" [")[0])
         ax.set_xticks([])
-    axes[0].legend(loc="lower left")
     _title(fig, title, results)
     return fig
 
@@ -133,7 +137,6 @@ def relocalize(results: list[dict]) -> Figure:
                          [100.0] * len(sets), "relocalized runs [%]")
     a.set_ylim(0, 105)
     a.set_title("success rate")
-    a.legend(loc="lower right")
     cyc = [spread([m["cycles_to_correct"] for m in ours[n]]) for n in sets]
     tcyc = [spread(thesis.RELOCALIZE[n]) for n in sets]
     plotting.paired_bars(b, labels, [v[0] for v in cyc], [v[0] for v in tcyc], "cycles to relocalize",
@@ -157,7 +160,6 @@ def localize_dynamic(results: list[dict]) -> Figure:
                          [100 * thesis.DYNAMIC_MEANS[n][4] for n in levels], "localized runs [%]")
     a.set_ylim(0, 105)
     a.set_title("success rate")
-    a.legend(loc="upper right")
     cyc = [spread([m["cycles_to_localize"] for m in ours[n]]) for n in levels]
     tcyc = [spread([t[0] for t in th[n]]) for n in levels]
     plotting.paired_bars(b, labels, [v[0] for v in cyc], [v[0] for v in tcyc], "cycles to localize",
@@ -187,14 +189,19 @@ def figure_7_4(results: list[dict]) -> Figure:
     bottom.set_ylabel("particle probability")
     bottom.set_ylim(0, 1.02)
     bottom.set_xlabel("cycle (tick)")
+    top.set_yticks([0, 5, 10, 100], ["0", "5", "10", "100"])
     first = m.get("cycles_to_localize")
     for ax in (top, bottom):
         if first is not None:
-            ax.axvline(s["tick"][first], color=plotting.OURS, ls="-", lw=0.9,
+            ax.axvline(s["tick"][first], color="black", ls="-", lw=0.9,
                        label=f"ours localized (cycle {int(s['tick'][first])})")
         ax.axvline(THESIS_FIG_7_4_LOCALIZED_CYCLE, color="#666666", ls="--", lw=0.9,
                    label=f"thesis localized (cycle {THESIS_FIG_7_4_LOCALIZED_CYCLE})")
-        ax.legend(loc="upper right", ncols=2)
+    handles = {}
+    for ax in (top, bottom):
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, handle)
+    fig.legend(list(handles.values()), list(handles), loc="outside lower center", ncols=3)
     impl = result["job"].get("impl", "?")
     fig.suptitle(f"Fig. 7.4: Trinity, 500 particles, {impl}: error and particle probability per cycle", fontsize=9.5)
     return fig
