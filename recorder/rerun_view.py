@@ -200,7 +200,8 @@ class RerunLogger:
         if self.bounds is None:
             return
         b = self.bounds
-        step = 0.09 * (b.y_max_m - b.y_min_m)
+        height_m = b.y_max_m - b.y_min_m
+        step = min(0.09 * height_m, 0.72 * height_m / len(self.legend))    # above the colour scale
         x = b.x_max_m + 0.28 * (b.x_max_m - b.x_min_m)
         xy = [[x, b.y_max_m - i * step] for i in range(len(self.legend))]
         self.rec.log(f"{MAP}/legend", rr.Points2D(xy, colors=list(self.legend.values()), labels=list(self.legend),
