@@ -91,7 +91,8 @@ def _map_figure(series: RunSeries, walls: list[np.ndarray], path: Path) -> Path:
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    fig.legend(loc="outside right upper")
+    if ax.get_legend_handles_labels()[0]:
+        fig.legend(loc="outside right upper")
     return plotting.save(fig, path)
 
 
@@ -176,7 +177,15 @@ img {{ width: 100%; }}
 
 
 def main_report(args) -> int:
-    path = write_report(args.run, args.out)
+    """`simrob report RUN [--out DIR]`; a folder that holds no recording is bad input (exit 2)."""
+    import sys
+
+    from recorder.errors import RecordingError
+    try:
+        path = write_report(args.run, args.out)
+    except RecordingError as exc:
+        print(f"simrob: error: {exc}", file=sys.stderr)
+        return 2
     print(f"report: {path}")
     return 0
 

@@ -93,6 +93,11 @@ def test_the_report_names_the_run_and_lists_its_events(run_dir, capsys):
         assert Image.open(run_dir / "report" / name).size[0] > 1000
 
 
+def test_a_folder_without_a_recording_is_bad_input(tmp_path, capsys):
+    assert report(tmp_path / "nothing") == 2
+    assert "no such file or folder" in capsys.readouterr().err
+
+
 def test_the_report_renders_in_a_browser(run_dir, tmp_path):
     browser = chromium()
     html = run_dir / "report" / "report.html"

@@ -229,3 +229,16 @@ def test_the_recording_is_compacted_and_its_contents_are_reproducible(tmp_path, 
     compared = subprocess.run([rerun_cli(), "rrd", "compare", "--unordered", str(rrds[0]), str(again)], capture_output=True,
                               text=True, timeout=120)
     assert compared.returncode == 0, compared.stderr[-2000:]
+
+
+def test_a_live_run_saved_as_it_goes_carries_the_blueprint_too(tmp_path):
+    from recorder.rerun_view import RerunSink
+
+    scenario = synthetic.write_scenario(tmp_path / "scenario", ticks=5)
+    sink = RerunSink(scenario, "live", spawn=False, rrd=tmp_path / "live.rrd")
+    for item in synthetic.ticks(5, particles=10):
+        sink.write_tick(item.tick, item.sim_ns, item.grant, item.writes, item.fingerprint)
+    sink.close({"ticks": 5})
+    found = views(tmp_path / "live.rrd")
+    assert found["time panel"]["timeline"] == "sim" and found["Map (top-down, metres)"]["query"] == "+ /map/**"
+    assert "/map/particles" in recorded(tmp_path / "live.rrd")
