@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import rerun.blueprint as rrb
+from rerun.blueprint.encodings import TextLogColumn, TimelineColumn
 
 MAP, WORLD, PLOTS, ENTRIES, LOG = "map", "world", "plots", "entries", "log"
 TIMELINE = "sim"
@@ -72,12 +73,22 @@ def plot_views() -> list[rrb.TimeSeriesView]:
             for group, title in PLOT_GROUPS]
 
 
+def event_log() -> rrb.TextLogView:
+    """The events with their simulated time and tick first, then level, text and kind (log/<kind>)."""
+    columns = rrb.TextLogColumns(timeline_columns=[TimelineColumn(visible=True, timeline=TIMELINE),
+                                                   TimelineColumn(visible=True, timeline="tick")],
+                                 text_log_columns=[TextLogColumn(visible=True, kind="LogLevel"),
+                                                   TextLogColumn(visible=True, kind="Body"),
+                                                   TextLogColumn(visible=True, kind="EntityPath")])
+    return rrb.TextLogView(origin=f"/{LOG}", name="Events", columns=columns)
+
+
 def blueprint(bounds: MapBounds | None = None) -> rrb.Blueprint:
     """The whole layout: map (large) | 3D over the event log; below, the grouped plots (a second tab holds
     every other numeric field); the time panel opens on simulated seconds."""
     top = rrb.Horizontal(map_view(bounds),
                          rrb.Vertical(world_view(bounds),
-                                      rrb.TextLogView(origin=f"/{LOG}", name="Events"), row_shares=[3, 2]),
+                                      event_log(), row_shares=[3, 2]),
                          column_shares=[3, 2])
     plots = rrb.Tabs(rrb.Horizontal(*plot_views(), name="Plots"),
                      rrb.TimeSeriesView(origin=f"/{ENTRIES}", name="Every other numeric field"),

@@ -24,7 +24,7 @@ BEHAVIOURS = {"stop": (200, 0, 0), "wander": (0, 150, 150), "avoid": (220, 120, 
 OTHER_BEHAVIOUR = (100, 100, 100)
 
 #: Draw orders in the 2D map (higher on top).
-ORDER = {"regions": 1.0, "walls": 2.0, "mmaa": 3.0, "rays": 4.0, "plan": 5.0, "trail": 6.0, "particles": 7.0,
+ORDER = {"regions": 1.0, "walls": 2.0, "mmaa": 3.0, "rays": 4.0, "plan": 5.0, "estimate_trail": 5.5, "truth_trail": 6.0, "particles": 7.0,
          "filtered": 8.0, "behaviours": 9.0, "estimate": 10.0, "truth": 11.0, "target": 12.0, "legend": 20.0}
 
 #: Viridis at 9 stops (low weight dark purple, high weight yellow): readable on white and in grey print.

@@ -66,8 +66,8 @@ class _Trail:
     once complete, so scrubbing back shows the trail up to that time and no tick relogs the whole path.
     A jump longer than jump_m (a relocalization) starts a new strip instead of a line across the map."""
 
-    def __init__(self, rec: rr.RecordingStream, path: str, color: tuple[int, int, int]):
-        self.rec, self.path, self.color = rec, path, color
+    def __init__(self, rec: rr.RecordingStream, path: str, color: tuple[int, int, int], width_pt: float, order: float):
+        self.rec, self.path, self.color, self.width_pt, self.order = rec, path, color, width_pt, order
         self.strips: list[list[tuple[float, float]]] = [[]]
         self.count = 0
 
@@ -81,7 +81,7 @@ class _Trail:
         self.count += 1
         self.rec.log(f"{self.path}/{(self.count - 1) // TRAIL_SEGMENT_TICKS:04d}",
                      rr.LineStrips2D([s for s in self.strips if len(s) >= 2], colors=[self.color],
-                                     radii=rr.Radius.ui_points(1.5), draw_order=style.ORDER["trail"]))
+                                     radii=rr.Radius.ui_points(self.width_pt), draw_order=self.order))
 
 
 class RerunLogger:
@@ -112,8 +112,9 @@ class RerunLogger:
         self.bounds: MapBounds | None = None
         self.regions: dict[int, np.ndarray] = {}
         self.legend: dict[str, tuple[int, int, int]] = {}
-        self.trails = {"truth": _Trail(stream, f"{MAP}/truth/trail", style.TRUTH),
-                       "estimate": _Trail(stream, f"{MAP}/estimate/trail", style.ESTIMATE)}
+        self.trails = {"truth": _Trail(stream, f"{MAP}/truth/trail", style.TRUTH, 1.5, style.ORDER["truth_trail"]),
+                       "estimate": _Trail(stream, f"{MAP}/estimate/trail", style.ESTIMATE, 1.0,
+                                          style.ORDER["estimate_trail"])}
         self.rec.log(MAP, rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)   # y up in the 2D view
         self.rec.log(WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         self._series_styles()
