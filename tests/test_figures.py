@@ -61,9 +61,13 @@ def close(a, b) -> None:
     np.testing.assert_allclose(np.asarray(a, dtype=float), np.asarray(b, dtype=float), equal_nan=True, rtol=1e-12)
 
 
+#: Few particles and a coarse range table keep each run short (the sets keep their names: 100, 500, ...).
+SMALL = ["--param", "particles=20", "--param", "table_cell_m=0.2", "--param", "table_n_theta=24"]
+
+
 def run_experiment(name: str, tmp_path: Path, capsys, *args: str) -> tuple[list[dict], Path]:
     png = tmp_path / f"{name}.png"
-    assert experiment_main([name, "--seeds", "1", "--json", "--png", str(png), *args]) == 0
+    assert experiment_main([name, "--seeds", "1", "--json", "--png", str(png), *SMALL, *args]) == 0
     return json.loads(capsys.readouterr().out), png
 
 
@@ -72,7 +76,7 @@ def by_set(results: list[dict], key: str, order) -> list:
 
 
 def test_localize_global_figure(tmp_path, capsys):
-    results, png = run_experiment("localize-global", tmp_path, capsys, "--ticks", "12")
+    results, png = run_experiment("localize-global", tmp_path, capsys, "--ticks", "6")
     check_png(png)
     fig = figures.FIGURES["localize-global"](results)
     success, cycles, error = fig.axes[:3]
@@ -85,7 +89,7 @@ def test_localize_global_figure(tmp_path, capsys):
 
 
 def test_pipca_figure(tmp_path, capsys):
-    results, png = run_experiment("localize-local-pipca", tmp_path, capsys, "--ticks", "12")
+    results, png = run_experiment("localize-local-pipca", tmp_path, capsys, "--ticks", "6")
     check_png(png)
     fig = figures.FIGURES["localize-local-pipca"](results)
     close(ours(fig.axes[0]), [results[0]["metrics"]["error_all_mean_cm"]])
@@ -95,7 +99,7 @@ def test_pipca_figure(tmp_path, capsys):
 
 
 def test_relocalize_figure(tmp_path, capsys):
-    results, png = run_experiment("relocalize", tmp_path, capsys, "--ticks", "12")
+    results, png = run_experiment("relocalize", tmp_path, capsys, "--ticks", "6")
     check_png(png)
     fig = figures.FIGURES["relocalize"](results)
     correct = by_set(results, "cycles_to_correct", (100, 500, 1000))
@@ -106,7 +110,7 @@ def test_relocalize_figure(tmp_path, capsys):
 
 
 def test_localize_dynamic_figure(tmp_path, capsys):
-    results, png = run_experiment("localize-dynamic", tmp_path, capsys, "--ticks", "12")
+    results, png = run_experiment("localize-dynamic", tmp_path, capsys, "--ticks", "6")
     check_png(png)
     fig = figures.FIGURES["localize-dynamic"](results)
     close(ours(fig.axes[0]), [100.0 * bool(v) for v in by_set(results, "localized", (1, 2, 3))])
@@ -142,14 +146,14 @@ def test_an_experiment_without_a_figure_says_so_before_running(tmp_path, monkeyp
 BENCHES = {
     "r250": (["--words", "20000", "--normals", "20000"],
              lambda r, f: close(ours(f.axes[0]), [r["scalar_words_per_s"], r["api_next_word_per_s"], r["words_per_s"]])),
-    "localizer": (["--particles", "100", "200"],
+    "localizer": (["--particles", "20", "40"],
                   lambda r, f: close(f.axes[1].lines[0].get_ydata(), [row["thesis_updates_per_s"] for row in r["rows"]])),
-    "world": (["--rays", "2000", "--baseline-rays", "40"],
+    "world": (["--rays", "500", "--baseline-rays", "10"],
               lambda r, f: close(ours(f.axes[0]), [r["results"][0][k] for k in
                                                        ("baseline_rays_per_s", "batched_rays_per_s", "embree_only_rays_per_s")])),
     "recorder": (["--ticks", "30", "--run-ticks", "20", "--repeats", "1", "--particles", "50", "--scenario", "counters"],
                  lambda r, f: close(ours(f.axes[1]), [r["run"]["without_s"], r["run"]["with_s"]])),
-    "clock": (["--ticks", "60"],
+    "clock": (["--ticks", "20"],
               lambda r, f: close(ours(f.axes[0]), [r["bare_barrier_ticks_per_s"], r["zenoh_ticks_per_s"],
                                                        r["inproc_ticks_per_s"]])),
 }
