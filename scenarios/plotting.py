@@ -51,11 +51,15 @@ def paired_bars(ax, labels: Sequence[str], ours: Sequence, thesis: Sequence, yla
     """Ours beside the thesis's per category (None = not measured: no bar); error bars = spread over seeds."""
     x = range(len(labels))
     w = 0.38
-    clean = lambda vs: [_finite(v) for v in vs]  # noqa: E731
-    ax.bar([i - w / 2 for i in x], clean(ours), w, yerr=None if ours_err is None else clean(ours_err), color=OURS,
-           label=names[0], capsize=2, error_kw={"elinewidth": 0.8})
-    ax.bar([i + w / 2 for i in x], clean(thesis), w, yerr=None if thesis_err is None else clean(thesis_err),
-           color=THESIS, label=names[1], capsize=2, error_kw={"elinewidth": 0.8})
+    for offset, values, err, color, name in ((-w / 2, ours, ours_err, OURS, names[0]),
+                                             (w / 2, thesis, thesis_err, THESIS, names[1])):
+        heights = [_finite(v) for v in values]
+        yerr = None
+        if err is not None:            # the spread, cut at zero below (counts and errors are not negative)
+            spread = [_finite(e) for e in err]
+            yerr = [[min(e, h) if h >= 0 else e for e, h in zip(spread, heights)], spread]
+        ax.bar([i + offset for i in x], heights, w, yerr=yerr, color=color, label=name, capsize=2,
+               error_kw={"elinewidth": 0.8})
     ax.set_xticks(list(x), labels)
     ax.set_ylabel(ylabel)
     ax.grid(axis="x", visible=False)

@@ -70,7 +70,7 @@ def _title(fig: Figure, text: str, results: list[dict]) -> None:
     per_set = max(Counter(str(r["job"]["set"]) for r in results).values()) if results else 0
     fig.suptitle(text)
     handles, _ = fig.axes[0].get_legend_handles_labels()
-    fig.legend(handles, [f"ours ({'thesis MCL' if impl == 'thesis' else impl.upper()}, {per_set} runs per set)",
+    fig.legend(handles, [f"ours ({'thesis MCL' if impl == 'thesis' else impl.upper()}, {per_set} run{'s' if per_set != 1 else ''} per set)",
                          "thesis (10 runs per set)"],
                loc="outside lower center", ncols=2)
 
@@ -113,11 +113,11 @@ def _known_start(results: list[dict], ref: dict, title: str) -> Figure:
     rows = [r["metrics"] for r in results]
     ok = [m for m in rows if m["localized"]]
     fig, axes = plotting.figure(1, 4)
-    panels = (("error_cm", "real error [cm]", [m["error_all_mean_cm"] for m in rows], 1.0),
-              ("probability", "probability", [m.get("probability") for m in ok], 1.0),
-              ("dispersion_cm", "dispersion [cm]", [m.get("dispersion_cm") for m in ok], 1.0),
-              ("grouped", "grouped share", [m.get("grouped") for m in ok], 1.0))
-    for ax, (key, label, values, _) in zip(axes, panels):
+    panels = (("error_cm", "real error [cm]", [m["error_all_mean_cm"] for m in rows]),
+              ("probability", "probability", [m.get("probability") for m in ok]),
+              ("dispersion_cm", "dispersion [cm]", [m.get("dispersion_cm") for m in ok]),
+              ("grouped", "grouped share", [m.get("grouped") for m in ok]))
+    for ax, (key, label, values) in zip(axes, panels):
         mean, std = spread(values)
         plotting.paired_bars(ax, [""], [mean], [ref[key]], label, [std], None)
         ax.set_title(label.split(" [")[0])
