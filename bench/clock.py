@@ -26,11 +26,11 @@ class Idle(Participant):
     period = 1
 
 
-def _idle_scenario(folder: Path, ticks: int):
+def _idle_scenario(folder: Path, ticks: int, roles: int = ROLES):
     from scenarios.loader import load_scenario
-    roles = "".join(f'[roles.idle{i}]\nimpl = "bench.clock:Idle"\n' for i in range(ROLES))
-    path = folder / "idle.toml"
-    path.write_text(f'[run]\nname = "idle"\nseed = 1\ndt_s = 0.05\nticks = {ticks}\n{roles}')
+    tables = "".join(f'[roles.idle{i}]\nimpl = "bench.clock:Idle"\n' for i in range(roles))
+    path = folder / f"idle{roles}.toml"
+    path.write_text(f'[run]\nname = "idle"\nseed = 1\ndt_s = 0.05\nticks = {ticks}\n{tables}')
     return load_scenario(path)
 
 
@@ -150,6 +150,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--ticks", type=int, default=2000)
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--png", type=Path, default=None, help="also draw the numbers as a PNG figure here")
+    parser.add_argument("--participants", type=int, nargs="*", default=[1, 3, 7, 15, 31],
+                        help="in-process runs with these numbers of idle participants (how the cost grows)")
     parser.add_argument("--bare-client", nargs=2, metavar=("ENDPOINT", "INDEX"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.bare_client:
@@ -161,9 +163,11 @@ def main(argv: list[str]) -> int:
         bare = bare_barrier(args.ticks)
         zenoh_rate = framework_zenoh(scenario, folder)
         inproc = framework_inproc(scenario)
+        growth = {n: framework_inproc(_idle_scenario(folder, args.ticks, n)) for n in args.participants}
     report = {"participants": ROLES, "ticks": args.ticks, "bare_barrier_ticks_per_s": bare,
               "zenoh_ticks_per_s": zenoh_rate, "inproc_ticks_per_s": inproc,
-              "zenoh_over_bare": zenoh_rate / bare, "inproc_over_bare": inproc / bare}
+              "zenoh_over_bare": zenoh_rate / bare, "inproc_over_bare": inproc / bare,
+              "inproc_ticks_per_s_by_participants": {str(n): rate for n, rate in growth.items()}}
     if args.png is not None:
         from bench.figures import write
         write("clock", report, args.png)
@@ -174,6 +178,8 @@ def main(argv: list[str]) -> int:
         print(f"  bare Zenoh barrier      {bare:9.0f} ticks/s   1.00x")
         print(f"  framework over Zenoh    {zenoh_rate:9.0f} ticks/s   {zenoh_rate / bare:.2f}x of bare")
         print(f"  framework in-process    {inproc:9.0f} ticks/s   {inproc / bare:.2f}x of bare")
+        for n, rate in growth.items():
+            print(f"  in-process, {n:>3} participants {rate:9.0f} ticks/s   {rate / inproc:.2f}x of {ROLES}")
     return 0
 
 

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Callable
 
 from matplotlib.figure import Figure
+from matplotlib.ticker import NullLocator
 
 from scenarios import plotting
 
@@ -30,12 +31,23 @@ def write(name: str, result: dict, path: str | Path) -> Path:
 
 @figure_of("clock")
 def clock(result: dict) -> Figure:
-    fig, (ax,) = plotting.figure(1, 1, height_in=2.4)
-    plotting.ratio_bars(ax, ["bare Zenoh barrier", "framework over Zenoh", "framework in-process"],
+    growth = result.get("inproc_ticks_per_s_by_participants") or {}
+    fig, axes = plotting.figure(1, 2 if growth else 1, height_in=2.6)
+    plotting.ratio_bars(axes[0], ["bare Zenoh\nbarrier", "framework\nover Zenoh", "framework\nin-process"],
                         [result["bare_barrier_ticks_per_s"], result["zenoh_ticks_per_s"], result["inproc_ticks_per_s"]],
                         "ticks per second")
-    ax.set_title(f"Lockstep clock, {result['participants']} participants doing no work, {result['ticks']} ticks "
-                 "(ratio to the bare barrier)")
+    axes[0].set_title(f"{result['participants']} participants (ratio to the bare barrier)")
+    if growth:
+        n = [int(k) for k in growth]
+        axes[1].plot(n, list(growth.values()), "o-", color=plotting.OURS, label="framework in-process")
+        axes[1].set_xscale("log")
+        axes[1].set_yscale("log")
+        axes[1].set_xticks(n, [str(v) for v in n])
+        axes[1].xaxis.set_minor_locator(NullLocator())
+        axes[1].set_xlabel("participants")
+        axes[1].set_ylabel("ticks per second")
+        axes[1].set_title("cost as the participants grow")
+    fig.suptitle(f"Lockstep clock, participants doing no work, {result['ticks']} ticks", fontsize=9.5)
     return fig
 
 
@@ -71,7 +83,7 @@ def localizer(result: dict) -> Figure:
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xticks(n, [str(v) for v in n], minor=False)
-        ax.minorticks_off()
+        ax.xaxis.set_minor_locator(NullLocator())
         ax.set_xlabel("particles")
         ax.legend()
     fig.suptitle(f"Localizer on the {result['map']} plan ({result['segments']} segments, "

@@ -153,9 +153,11 @@ BENCHES = {
                                                        ("baseline_rays_per_s", "batched_rays_per_s", "embree_only_rays_per_s")])),
     "recorder": (["--ticks", "30", "--run-ticks", "20", "--repeats", "1", "--particles", "50", "--scenario", "counters"],
                  lambda r, f: close(ours(f.axes[1]), [r["run"]["without_s"], r["run"]["with_s"]])),
-    "clock": (["--ticks", "20"],
-              lambda r, f: close(ours(f.axes[0]), [r["bare_barrier_ticks_per_s"], r["zenoh_ticks_per_s"],
-                                                       r["inproc_ticks_per_s"]])),
+    "clock": (["--ticks", "20", "--participants", "1", "4"],
+              lambda r, f: (close(ours(f.axes[0]), [r["bare_barrier_ticks_per_s"], r["zenoh_ticks_per_s"],
+                                                    r["inproc_ticks_per_s"]]),
+                            close(f.axes[1].lines[0].get_ydata(), [r["inproc_ticks_per_s_by_participants"][k]
+                                                                   for k in ("1", "4")]))),
 }
 
 
