@@ -54,13 +54,23 @@ def clock(result: dict) -> Figure:
 @figure_of("world")
 def world(result: dict) -> Figure:
     rows = result["results"]
-    fig, axes = plotting.figure(1, len(rows), height_in=2.6)
+    fig, axes = plotting.figure(1, len(rows) + 1, height_in=2.7)
     for ax, r in zip(axes, rows):
-        plotting.ratio_bars(ax, ["pure-Python\nray_triangle", "batched\n(ours)", "Embree\nalone"],
+        plotting.ratio_bars(ax, ["pure-\nPython", "batched\n(ours)", "Embree\nalone"],
                             [r["baseline_rays_per_s"], r["batched_rays_per_s"], r["embree_only_rays_per_s"]],
                             "rays per second", log=True)
         ax.set_title(f"{r['world']}: {r['triangles']} triangles")
-    fig.suptitle("Range-sensor ray casting (ratio to the pure-Python caster)", fontsize=9.5)
+    growth = axes[-1]
+    for r, marker, color in zip(rows, "os^v", (plotting.OURS, plotting.THIRD, "#2a9d4a", "#666666")):
+        batches = r.get("batched_rays_per_s_by_batch") or {}
+        growth.plot([int(k) for k in batches], list(batches.values()), marker + "-", color=color, label=r["world"])
+    growth.set_xscale("log")
+    growth.set_yscale("log")
+    growth.set_xlabel("rays per call")
+    growth.set_ylabel("rays per second")
+    growth.set_title("as the batch grows")
+    growth.legend(loc="lower right")
+    fig.suptitle("Range-sensor ray casting (ratio to the pure-Python ray_triangle caster)", fontsize=9.5)
     return fig
 
 

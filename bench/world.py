@@ -25,6 +25,7 @@ from world.config import parse_world
 from world.participant import build_environment
 
 WORLDS = ("trinity", "pipca")
+BATCHES = (16, 160, 1_600, 16_000)      # rays per call: one robot's sonars, ten robots, ... (how the cost grows)
 
 
 def _rays(scenario_name: str, n: int, rng: R250):
@@ -76,6 +77,9 @@ def measure(name: str, n_rays: int, n_baseline: int) -> dict:
     env, origins, directions = _rays(name, n_rays, R250(2002))
     env.cast(origins[:10], directions[:10])                 # builds the Embree scene
     batched_s = _best_seconds(lambda: env.cast(origins, directions))
+    by_batch = {str(n): n / _best_seconds(lambda n=n: env.cast(origins[:n], directions[:n]), min_s=0.1)
+                for n in BATCHES if n < n_rays}
+    by_batch[str(n_rays)] = n_rays / batched_s
     embree_s = _best_seconds(lambda: env._caster.intersects_first(origins, directions))
     triangles = env.mesh().triangles
     tree = _BroadPhase(triangles)
@@ -90,7 +94,7 @@ def measure(name: str, n_rays: int, n_baseline: int) -> dict:
     return {"world": name, "triangles": env.triangle_count, "rays": n_rays,
             "batched_rays_per_s": n_rays / batched_s, "embree_only_rays_per_s": n_rays / embree_s,
             "baseline_rays": n_baseline, "baseline_rays_per_s": n_baseline / baseline_s,
-            "ratio": (n_rays / batched_s) / (n_baseline / baseline_s),
+            "ratio": (n_rays / batched_s) / (n_baseline / baseline_s), "batched_rays_per_s_by_batch": by_batch,
             "same_hits_as_baseline": agree, "max_distance_difference_m": max_diff}
 
 

@@ -149,8 +149,10 @@ BENCHES = {
     "localizer": (["--particles", "20", "40"],
                   lambda r, f: close(f.axes[1].lines[0].get_ydata(), [row["thesis_updates_per_s"] for row in r["rows"]])),
     "world": (["--rays", "500", "--baseline-rays", "10"],
-              lambda r, f: close(ours(f.axes[0]), [r["results"][0][k] for k in
-                                                       ("baseline_rays_per_s", "batched_rays_per_s", "embree_only_rays_per_s")])),
+              lambda r, f: (close(ours(f.axes[0]), [r["results"][0][k] for k in
+                                                    ("baseline_rays_per_s", "batched_rays_per_s", "embree_only_rays_per_s")]),
+                            close(f.axes[2].lines[1].get_ydata(),
+                                  list(r["results"][1]["batched_rays_per_s_by_batch"].values())))),
     "recorder": (["--ticks", "30", "--run-ticks", "20", "--repeats", "1", "--particles", "50", "--scenario", "counters"],
                  lambda r, f: close(ours(f.axes[1]), [r["run"]["without_s"], r["run"]["with_s"]])),
     "clock": (["--ticks", "20", "--participants", "1", "4"],
