@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 import math
 import os
 import time
@@ -24,6 +25,7 @@ from world.config import parse_world
 from world.participant import build_environment
 
 WORLDS = ("trinity", "pipca")
+BATCHES = (16, 160, 1_600, 16_000)      # rays per call: one robot's sonars, ten robots, ... (how the cost grows)
 
 
 def _rays(scenario_name: str, n: int, rng: R250):
@@ -75,6 +77,9 @@ def measure(name: str, n_rays: int, n_baseline: int) -> dict:
     env, origins, directions = _rays(name, n_rays, R250(2002))
     env.cast(origins[:10], directions[:10])                 # builds the Embree scene
     batched_s = _best_seconds(lambda: env.cast(origins, directions))
+    by_batch = {str(n): n / _best_seconds(lambda n=n: env.cast(origins[:n], directions[:n]), min_s=0.1)
+                for n in BATCHES if n < n_rays}
+    by_batch[str(n_rays)] = n_rays / batched_s
     embree_s = _best_seconds(lambda: env._caster.intersects_first(origins, directions))
     triangles = env.mesh().triangles
     tree = _BroadPhase(triangles)
@@ -89,7 +94,7 @@ def measure(name: str, n_rays: int, n_baseline: int) -> dict:
     return {"world": name, "triangles": env.triangle_count, "rays": n_rays,
             "batched_rays_per_s": n_rays / batched_s, "embree_only_rays_per_s": n_rays / embree_s,
             "baseline_rays": n_baseline, "baseline_rays_per_s": n_baseline / baseline_s,
-            "ratio": (n_rays / batched_s) / (n_baseline / baseline_s),
+            "ratio": (n_rays / batched_s) / (n_baseline / baseline_s), "batched_rays_per_s_by_batch": by_batch,
             "same_hits_as_baseline": agree, "max_distance_difference_m": max_diff}
 
 
@@ -98,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", action="store_true", help="print the numbers as one JSON object on the last line")
     parser.add_argument("--rays", type=int, default=40_000, help="rays per batch (default 40000)")
     parser.add_argument("--baseline-rays", type=int, default=2_000, help="rays for the pure-Python caster")
+    parser.add_argument("--png", type=Path, default=None, help="also draw the numbers as a PNG figure here")
     parser.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
     args = parser.parse_args(argv)
     if not args.all_cores and hasattr(os, "sched_setaffinity"):
@@ -108,8 +114,12 @@ def main(argv: list[str] | None = None) -> int:
               f"(Embree alone {r['embree_only_rays_per_s'] / 1e6:.2f} M), pure-Python ray_triangle "
               f"{r['baseline_rays_per_s'] / 1e3:.1f} k rays/s: x{r['ratio']:.0f}; same hits: {r['same_hits_as_baseline']}, "
               f"max distance difference {r['max_distance_difference_m']:.1e} m")
+    report = {"bench": "world", "one_core": not args.all_cores, "results": results}
+    if args.png is not None:
+        from bench.figures import write
+        write("world", report, args.png)
     if args.json:
-        print(json.dumps({"bench": "world", "one_core": not args.all_cores, "results": results}))
+        print(json.dumps(report))
     return 0
 
 
