@@ -241,7 +241,7 @@ def cmd_conductor(args) -> int:
 
 
 def cmd_chaos(args) -> int:
-    from bus.chaos import run_chaos
+    from scenarios.chaos import run_chaos
     scenario = _scenario(args)
     results = run_chaos(scenario, seed=args.fault_seed, only=args.only, keep=Path(args.keep) if args.keep else None)
     rows = [vars(r) for r in results]
