@@ -244,17 +244,20 @@ def cmd_chaos(args) -> int:
     from scenarios.chaos import run_chaos
     scenario = _scenario(args)
     results = run_chaos(scenario, seed=args.fault_seed, only=args.only, keep=Path(args.keep) if args.keep else None)
-    rows = [vars(r) for r in results]
+    roles = list(scenario.role_names)
+    rows = [{**vars(r), "problems": r.problems(roles)} for r in results]
     if args.json:
         print(json.dumps(rows))
     else:
         print(f"chaos on {scenario.name} ({scenario.ticks} ticks), each fault at a random tick")
-        print(f"  {'fault':<22} {'tick':>5}  {'survived':<9} {'fingerprint equal':<18} {'ticks lost':>10} {'wall s':>7}")
-        for r in results:
-            print(f"  {r.fault:<22} {r.tick:>5}  {'yes' if r.survived else 'NO':<9} "
-                  f"{'yes' if r.fingerprint_equal else 'NO':<18} {r.ticks_lost:>10} {r.wall_s:>7.1f}"
-                  + (f"  {r.error}" if r.error else ""))
-    return EXIT_OK if all(r.survived and r.fingerprint_equal and r.ticks_lost == 0 for r in results) else EXIT_FAILED
+        print(f"  {'fault':<22} {'tick':>5} {'at':>5} {'pause s':>7} {'pauses':>6} {'pid before':>10} {'pid after':>9}  "
+              f"{'survived':<9} {'fingerprint equal':<18} {'ticks lost':>10} {'wall s':>7}  events")
+        for r, row in zip(results, rows):
+            print(f"  {r.fault:<22} {r.tick:>5} {r.injected_tick if r.injected else '-':>5} {r.pause_s:>7.2f} {r.pauses:>6} "
+                  f"{r.pid_before or '-':>10} {r.pid_after or '-':>9}  {'yes' if r.survived else 'NO':<9} "
+                  f"{'yes' if r.fingerprint_equal else 'NO':<18} {r.ticks_lost:>10} {r.wall_s:>7.1f}  "
+                  f"{', '.join(r.events) or '-'}" + "".join(f"\n      NOT PROVEN: {p}" for p in row["problems"]))
+    return EXIT_OK if not any(row["problems"] for row in rows) else EXIT_FAILED
 
 
 def cmd_bench(args) -> int:

@@ -1,20 +1,56 @@
 """`simrob chaos`: SIGKILL and restart of every role, the recorder, the conductor and the router, and a
-5 s freeze of a role, each at a random tick; every run ends with the unbroken run's fingerprint and a
-recording that holds every tick."""
+5 s freeze of a role, each at a random tick; every case proves its fault happened (injected at a tick
+of the run, a new process or a 5 s stop, the conductor's pause, the fault events in its recording), and
+every run ends with the unbroken run's fingerprint and a recording that holds every tick."""
 import json
+
+import pytest
 
 from recorder.reader import RunReader
 from tests.conftest import run_cli
 
+ROLES = ["alpha", "beta", "gamma", "delta", "director"]
+TICKS = 400
 
-def test_every_fault_is_survived_with_the_same_fingerprint_and_no_tick_lost():
-    result = run_cli("chaos", "counters", "--ticks", "400", "--json", timeout=600)
-    rows = json.loads(result.stdout.strip().splitlines()[-1])
-    faults = {row["fault"] for row in rows}
-    assert {"kill alpha", "kill recorder", "kill conductor", "kill router", "freeze alpha"} <= faults
-    for row in rows:
+
+@pytest.fixture(scope="module")
+def chaos_rows():
+    result = run_cli("chaos", "counters", "--ticks", str(TICKS), "--json", timeout=270)
+    rows = {row["fault"]: row for row in json.loads(result.stdout.strip().splitlines()[-1])}
+    return result, rows
+
+
+def test_every_fault_is_survived_with_the_same_fingerprint_and_no_tick_lost(chaos_rows):
+    result, rows = chaos_rows
+    assert set(rows) == {*(f"kill {r}" for r in ROLES), "kill recorder", "kill conductor", "kill router",
+                         "freeze alpha"}
+    for row in rows.values():
         assert row["survived"] and row["fingerprint_equal"] and row["ticks_lost"] == 0, row
+        assert row["problems"] == [], row
     assert result.returncode == 0
+
+
+@pytest.mark.parametrize("fault, events", [
+    *((f"kill {r}", {f"{r} vanished", f"{r} back"}) for r in ROLES),
+    ("kill recorder", {"recorder back"}),                  # its own vanishing happened while it was gone
+    ("kill conductor", {"conductor restarted"}),
+    ("kill router", {f"{r} back" for r in [*ROLES, "recorder"]}),   # every client cut off, then back
+])
+def test_each_kill_happened_mid_run_to_a_process_that_was_replaced(chaos_rows, fault, events):
+    row = chaos_rows[1][fault]
+    assert row["injected"], row
+    assert TICKS // 4 <= row["tick"] <= row["injected_tick"] < TICKS - 1, row
+    assert row["pid_before"] and row["pid_after"] and row["pid_after"] != row["pid_before"], row
+    assert row["pauses"] >= 1, row                         # the conductor waited for the missing part
+    assert set(row["events"]) == events, row
+
+
+def test_the_freeze_stopped_the_process_and_held_the_run_for_5_s(chaos_rows):
+    row = chaos_rows[1]["freeze alpha"]
+    assert row["injected"] and TICKS // 4 <= row["tick"] <= row["injected_tick"] < TICKS - 1, row
+    assert row["stopped"] and row["pid_after"] == row["pid_before"], row
+    assert row["pause_s"] >= 4.5, row                      # alpha is due every tick: no grant while frozen
+    assert row["events"] == [], row                        # shorter than a session's lease: nobody vanished
 
 
 def test_a_restart_is_a_fault_event_in_the_recording(tmp_path):
