@@ -4,7 +4,6 @@ from __future__ import annotations
 import itertools
 import json
 import math
-import os
 import subprocess
 import sys
 import warnings
@@ -15,6 +14,7 @@ import pytest
 
 from bus import detmath
 from bus.r250 import R250
+from tests.dispatch import REPO, SETTINGS, assert_took_effect, child_env
 
 MAX_ULP = 2
 SPECIALS = (0.0, -0.0, 1.0, -1.0, 2.5, -2.5, 5e-324, -5e-324, 2.2250738585072014e-308, 1e-300, -1e-300,
@@ -234,45 +234,36 @@ with np.errstate(all="ignore"):
     observed = {"np.exp": h(np.exp(e)), "np.log": h(np.log(p)), "np.arctan2": h(np.arctan2(y, x)),
                 "np.cos": h(np.cos(1e3 * y)), "np.sin": h(np.sin(1e3 * y))}
 features = {k: bool(v) for k, v in __cpu_features__.items() if k in ("AVX2", "FMA3", "X86_V3", "X86_V4", "AVX512_ICL", "AVX512_SPR")}
-print(json.dumps({"deterministic": out, "observed": observed, "features": features}))
+from tests.dispatch import show_setting
+print(json.dumps({"deterministic": out, "observed": observed, "features": features, "setting": show_setting()}))
 """
-
-SETTINGS = {
-    "default": {},
-    "numpy without AVX-512": {"NPY_DISABLE_CPU_FEATURES": "AVX512_ICL AVX512_SPR X86_V4"},
-    "numpy without AVX2/AVX-512": {"NPY_DISABLE_CPU_FEATURES": "AVX2 FMA3 X86_V3 AVX512_ICL AVX512_SPR X86_V4"},
-    "libm without FMA/AVX2": {"GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX2,-FMA"},
-}
 
 
 def probe(extra_env: dict) -> dict:
-    env = {k: v for k, v in os.environ.items() if k not in ("NPY_DISABLE_CPU_FEATURES", "GLIBC_TUNABLES")}
-    env.update(extra_env)
-    done = subprocess.run([sys.executable, "-c", DISPATCH_PROBE], capture_output=True, text=True, env=env, timeout=120)
+    done = subprocess.run([sys.executable, "-c", DISPATCH_PROBE], capture_output=True, text=True,
+                          env=child_env(extra_env), timeout=120, cwd=REPO)
     assert done.returncode == 0, done.stderr
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def test_bits_do_not_depend_on_cpu_dispatch(capsys):
-    """detmath and R250 give the same SHA-256 of their output bytes in this process and under each
-    setting; numpy's and libm's own functions are shown for comparison, not asserted.
+    """detmath and R250 give the same SHA-256 of their output bytes under each setting, and each setting
+    is first shown to change numpy's or libm's own bits (tests/dispatch.py); the table shows which of
+    numpy's functions changed.
 
     Observed on the Xeon (AVX-512) this was written on: without AVX-512, np.exp and np.log change;
     with glibc's FMA/AVX2 variants off, np.cos, np.sin and np.arctan2 change (about 0.06 % of float64
     cos/sin values differ by 1 ulp), so float64 np.sin/np.cos are not CPU-independent either;
     detmath.sin/cos are.
     """
-    in_process = probe({})
-    results = {name: probe(env) for name, env in SETTINGS.items()}
-    lines = ["setting                     | numpy dispatch | numpy/libm outputs that differ from default"]
+    results = {"default": probe({}), **{name: probe(env) for name, (env, _, _) in SETTINGS.items()}}
+    lines = ["setting                             | numpy dispatch | numpy/libm outputs that differ from default"]
     for name, result in results.items():
-        assert result["deterministic"] == in_process["deterministic"], name
-        if "NPY_DISABLE_CPU_FEATURES" in SETTINGS[name] and in_process["features"].get("X86_V4"):
-            assert not result["features"]["X86_V4"], f"{name}: numpy did not apply the setting"
-        if "AVX2 FMA3" in SETTINGS[name].get("NPY_DISABLE_CPU_FEATURES", "") and in_process["features"].get("X86_V3"):
-            assert not result["features"]["X86_V3"], f"{name}: numpy did not apply the setting"
+        assert result["deterministic"] == results["default"]["deterministic"], name
+        if name != "default":
+            assert_took_effect(name, result["setting"])     # else the comparison would be with itself
         changed = [k for k, v in result["observed"].items() if v != results["default"]["observed"][k]]
         level = next((k for k in ("AVX512_SPR", "X86_V4", "X86_V3") if result["features"].get(k)), "baseline")
-        lines.append(f"{name:27} | {level:14} | {', '.join(changed) or 'none'}")
+        lines.append(f"{name:35} | {level:14} | {', '.join(changed) or 'none'}")
     with capsys.disabled():
         print("\n" + "\n".join(lines))

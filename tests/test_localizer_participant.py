@@ -1,7 +1,7 @@
 """The localizer role: its reads exclude the ground truth, bad params are ScenarioErrors, non-finite
 readings are counted drops, and two runs from one seed give the same bytes (also under other CPU features)."""
+import json
 import math
-import os
 import subprocess
 import sys
 import textwrap
@@ -18,6 +18,7 @@ from bus.r250 import R250
 from localizer.participant import Localizer
 from localizer.synthetic import SyntheticRobot
 from scenarios.loader import load_scenario
+from tests.dispatch import SETTINGS, assert_took_effect, child_env
 
 ROOT = Path(__file__).resolve().parents[1]
 TRINITY = ROOT / "scenarios" / "trinity"
@@ -116,23 +117,35 @@ def test_two_runs_give_identical_bytes(tmp_path):
     assert a == b
 
 
-def test_same_bytes_with_other_cpu_features(tmp_path):
-    path = write_scenario(tmp_path)
+def run_in_child(path: Path, env: dict) -> dict:
+    """run_ticks in a child process under dispatch setting `env` -> {"digest" of its outputs, "setting"}."""
     code = textwrap.dedent(f"""
-        import hashlib, sys
+        import hashlib, json, sys
+        from tests.dispatch import show_setting
+        shown = show_setting()
         sys.path.insert(0, {str(ROOT / 'tests')!r})
         from test_localizer_participant import run_ticks
         from scenarios.loader import load_scenario
         _, out = run_ticks(load_scenario({str(path)!r}))
-        print(hashlib.sha256(b"".join(out)).hexdigest())
+        print(json.dumps({{"digest": hashlib.sha256(b"".join(out)).hexdigest(), "setting": shown}}))
     """)
-    digests = []
-    for features in ("", "AVX512_ICL AVX512_SPR X86_V4"):
-        env = dict(os.environ, NPY_DISABLE_CPU_FEATURES=features)
-        done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, cwd=ROOT)
-        assert done.returncode == 0, done.stderr
-        digests.append(done.stdout.strip())
-    assert digests[0] == digests[1]
+    done = subprocess.run([sys.executable, "-c", code], env=child_env(env), capture_output=True, text=True, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def default_child(tmp_path_factory) -> tuple[Path, dict]:
+    path = write_scenario(tmp_path_factory.mktemp("dispatch"))
+    return path, run_in_child(path, {})
+
+
+@pytest.mark.parametrize("setting", ["numpy without AVX2/FMA3 and AVX-512", "libm without FMA/AVX2"])
+def test_same_bytes_with_other_cpu_features(default_child, setting):
+    path, plain = default_child
+    limited = run_in_child(path, SETTINGS[setting][0])
+    assert_took_effect(setting, limited["setting"])
+    assert limited["digest"] == plain["digest"]
 
 
 def test_checkpoint_restores_the_same_outputs_and_swaps_implementation(tmp_path):

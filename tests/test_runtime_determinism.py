@@ -2,12 +2,16 @@
 
     router <- alpha, beta, gamma, delta, director, recorder (one process each) <- conductor (here)
 """
+import json
+import subprocess
+import sys
+
 import pytest
 
 from bus.inproc import run_scenario
 from bus.launcher import run_zenoh
 from scenarios.loader import load_scenario
-from tests.conftest import last_json, run_cli
+from tests.dispatch import REPO, SETTINGS, assert_took_effect, child_env
 
 
 @pytest.fixture(scope="module")
@@ -33,15 +37,6 @@ def test_zenoh_twice_equals_in_process_and_recordings_are_identical(counters, tm
     assert (tmp_path / "a" / "run.mcap").read_bytes() == (tmp_path / "b" / "run.mcap").read_bytes()
 
 
-def test_same_fingerprint_with_numpy_simd_kernels_disabled(counters):
-    """numpy dispatches SIMD kernels per CPU (DESIGN §6): every participant runs with some disabled."""
-    plain = last_json(run_cli("run", "counters", "--no-record", "--json").stdout)
-    limited = run_cli("run", "counters", "--no-record", "--json",
-                      env={"NPY_DISABLE_CPU_FEATURES": "AVX512_ICL AVX512_SPR X86_V4"})
-    assert limited.returncode == 0, limited.stderr
-    assert last_json(limited.stdout)["fingerprint"] == plain["fingerprint"] == run_scenario(counters).fingerprint
-
-
 @pytest.mark.parametrize("name", ["trinity", "trinity_movers", "pipca"])
 def test_shipped_worlds_are_deterministic_in_process_and_over_zenoh(name, tmp_path):
     """Every role of the shipped scenario (world, driver, localizer when present), 150 ticks."""
@@ -53,14 +48,30 @@ def test_shipped_worlds_are_deterministic_in_process_and_over_zenoh(name, tmp_pa
     assert over_zenoh.dropped == 0 and over_zenoh.forged == 0
 
 
+RUN_UNDER_SETTING = """
+import json, sys
+from tests.dispatch import show_setting
+print(json.dumps({"setting": show_setting()}), flush=True)    # first: the setting changes known bits
+from scenarios.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
 def test_worlds_are_the_same_with_other_cpu_kernels_in_every_participant(tmp_path):
-    """numpy's SIMD dispatch and glibc's FMA variants changed (DESIGN §6) for every process of the run:
-    world, driver and the thesis localizer, which localizes at tick ~300 and then tracks."""
+    """numpy's SIMD dispatch (AVX2/FMA3 and AVX-512 off) and glibc's FMA variants off (DESIGN §6) for
+    every process of a Zenoh run: world, driver and the thesis localizer, which localizes at tick ~300
+    and then tracks. Same fingerprint, same recording bytes."""
     run = ("run", "trinity", "--ticks", "400", "--no-rrd", "--json", "--out")
-    plain = last_json(run_cli(*run, str(tmp_path / "plain")).stdout)
-    assert plain["localization"]["first_localized_tick"] < 390
-    env = {"NPY_DISABLE_CPU_FEATURES": "AVX512_ICL AVX512_SPR X86_V4 AVX2 FMA3 X86_V3",
-           "GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX2,-FMA"}
-    limited = run_cli(*run, str(tmp_path / "limited"), env=env)
-    assert limited.returncode == 0, limited.stderr
-    assert last_json(limited.stdout)["fingerprint"] == plain["fingerprint"]
+    outputs = {}
+    for name, env in (("plain", {}), ("limited", SETTINGS["all of them"][0])):
+        done = subprocess.run([sys.executable, "-c", RUN_UNDER_SETTING, *run, str(tmp_path / name)],
+                              capture_output=True, text=True, env=child_env(env), cwd=REPO, timeout=240)
+        assert done.returncode == 0, done.stderr
+        lines = done.stdout.strip().splitlines()
+        outputs[name] = {"setting": json.loads(lines[0])["setting"], "report": json.loads(lines[-1]),
+                         "mcap": (tmp_path / name / "trinity-s1" / "run.mcap").read_bytes()}
+    assert_took_effect("all of them", outputs["limited"]["setting"])
+    plain, limited = outputs["plain"], outputs["limited"]
+    assert plain["report"]["localization"]["first_localized_tick"] < 390
+    assert limited["report"]["fingerprint"] == plain["report"]["fingerprint"]
+    assert limited["mcap"] == plain["mcap"]

@@ -6,17 +6,19 @@ same bytes again in processes where numpy, libm and Embree pick other CPU kernel
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 
 import pytest
 
 from bus.codec import encode_value
+from tests.dispatch import REPO, SETTINGS, assert_took_effect, child_env
 from world.harness import WorldHarness
 
 PROBE = """
 import hashlib, json, sys
+from tests.dispatch import show_setting
+shown = show_setting()            # first: this process's setting changes known-sensitive bits
 from bus.codec import encode_value
 from bus.inproc import run_scenario
 from scenarios.loader import load_scenario
@@ -29,13 +31,9 @@ for name in sys.argv[1:]:
                 digest.update(key.encode() + encode_value(writes[key]))
     result = run_scenario(load_scenario(name).with_overrides(ticks=400), observer=observe)
     out[name] = [result.fingerprint, digest.hexdigest()]
-print(json.dumps(out))
+print(json.dumps({"runs": out, "setting": shown}))
 """
 SCENARIOS = ("trinity_movers", "trinity_dynamic3")
-SETTINGS = {
-    "numpy without AVX-512": {"NPY_DISABLE_CPU_FEATURES": "AVX512_ICL AVX512_SPR X86_V4"},
-    "libm without FMA/AVX2": {"GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX2,-FMA"},
-}
 
 
 def outputs(seed: int, ticks: int = 150) -> list[bytes]:
@@ -53,16 +51,22 @@ def test_same_seed_same_bytes_other_seed_other_bytes():
 
 
 def probe(extra_env: dict) -> dict:
-    env = {k: v for k, v in os.environ.items() if k not in ("NPY_DISABLE_CPU_FEATURES", "GLIBC_TUNABLES")}
-    env.update(extra_env)
-    done = subprocess.run([sys.executable, "-c", PROBE, *SCENARIOS], capture_output=True, text=True, env=env, timeout=240)
+    done = subprocess.run([sys.executable, "-c", PROBE, *SCENARIOS], capture_output=True, text=True,
+                          env=child_env(extra_env), timeout=240, cwd=REPO)
     assert done.returncode == 0, done.stderr
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-@pytest.mark.parametrize("setting", sorted(SETTINGS))
-def test_same_bytes_under_other_cpu_kernels(setting):
-    assert probe(SETTINGS[setting]) == probe({})
+@pytest.fixture(scope="module")
+def default_runs() -> dict:
+    return probe({})["runs"]
+
+
+@pytest.mark.parametrize("setting", ["numpy without AVX2/FMA3 and AVX-512", "libm without FMA/AVX2"])
+def test_same_bytes_under_other_cpu_kernels(setting, default_runs):
+    limited = probe(SETTINGS[setting][0])
+    assert_took_effect(setting, limited["setting"])
+    assert limited["runs"] == default_runs
 
 
 def test_in_process_runs_repeat_and_the_tour_is_collision_free():
