@@ -30,6 +30,14 @@ def run_in_process(out: Path, scenario: str, seed: int, ticks: int) -> tuple[str
     return last_json(result.stdout)["fingerprint"], (out / f"{scenario}-s{seed}" / "run.mcap").read_bytes()
 
 
+def mcap_messages(path: Path) -> list[tuple[str, int, bytes]]:
+    """Every message of one MCAP file in file order: (channel topic, log time ns, payload bytes)."""
+    from mcap.reader import make_reader
+    with open(path, "rb") as handle:
+        return [(channel.topic, message.log_time, message.data)
+                for _schema, channel, message in make_reader(handle).iter_messages(log_time_order=False)]
+
+
 def last_json(stdout: str) -> dict:
     """The JSON object on the last line of a command's output."""
     return json.loads(stdout.strip().splitlines()[-1])

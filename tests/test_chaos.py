@@ -7,7 +7,7 @@ import json
 import pytest
 
 from recorder.reader import RunReader
-from tests.conftest import run_cli
+from tests.conftest import mcap_messages, run_cli
 
 ROLES = ["alpha", "beta", "gamma", "delta", "director"]
 TICKS = 400
@@ -53,16 +53,22 @@ def test_the_freeze_stopped_the_process_and_held_the_run_for_5_s(chaos_rows):
     assert row["events"] == [], row                        # shorter than a session's lease: nobody vanished
 
 
-def test_a_restart_is_a_fault_event_in_the_recording(tmp_path):
+def test_a_restart_is_a_fault_event_and_every_other_message_keeps_its_bytes(tmp_path):
+    """beta SIGKILLed and restarted at tick 100: the recording holds the two fault events, and apart from
+    them the same messages, byte for byte and in the same order, as the unbroken in-process run's."""
     import os
     import signal
 
+    from bus.inproc import run_scenario
     from bus.launcher import LocalStack
     from bus.process import run_conductor
+    from recorder.writer import RunWriter
     from scenarios.loader import load_scenario
 
     scenario = load_scenario("counters").with_overrides(ticks=300)
-    stack = LocalStack(scenario, tmp_path, "fault-event", record=True)
+    unbroken = RunWriter(tmp_path / "inproc" / "run.mcap", scenario, "fault-event", list(scenario.role_names))
+    run_scenario(scenario, sinks=[unbroken], run_id="fault-event")
+    stack = LocalStack(scenario, tmp_path / "zenoh", "fault-event", record=True)
 
     def on_tick(tick, _grant):
         if tick == 100:
@@ -78,7 +84,11 @@ def test_a_restart_is_a_fault_event_in_the_recording(tmp_path):
         stack.stop()
     kinds = [(f["role"], f["kind"]) for f in summary.faults]
     assert kinds == [("beta", "vanished"), ("beta", "back")]
-    events = RunReader(tmp_path, quiet=True).events()
+    events = RunReader(tmp_path / "zenoh", quiet=True).events()
     assert [(e.kind, e.payload["role"], e.payload["kind"]) for e in events] == [
         ("fault", "beta", "vanished"), ("fault", "beta", "back")]
     assert all(101 <= e.tick <= 102 for e in events)  # the grant open while beta was away
+    restarted = mcap_messages(tmp_path / "zenoh" / "run.mcap")
+    expected = mcap_messages(tmp_path / "inproc" / "run.mcap")
+    assert [m[0] for m in restarted].count("events/fault") == 2 and len(expected) > 1000
+    assert [m for m in restarted if m[0] != "events/fault"] == expected

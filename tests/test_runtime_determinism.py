@@ -39,13 +39,19 @@ def test_zenoh_twice_equals_in_process_and_recordings_are_identical(counters, tm
 
 @pytest.mark.parametrize("name", ["trinity", "trinity_movers", "pipca"])
 def test_shipped_worlds_are_deterministic_in_process_and_over_zenoh(name, tmp_path):
-    """Every role of the shipped scenario (world, driver, localizer when present), 150 ticks."""
+    """Every role of the shipped scenario (world, driver, localizer when present), 150 ticks: the same
+    fingerprint twice in-process and over Zenoh, and the same recording bytes from both transports."""
+    from recorder.writer import RunWriter
     scenario = load_scenario(name).with_overrides(ticks=150)
-    first, second = run_scenario(scenario), run_scenario(scenario)
+    run_id = f"det-{name}"
+    writer = RunWriter(tmp_path / "inproc" / "run.mcap", scenario, run_id, list(scenario.role_names))
+    first, second = run_scenario(scenario, sinks=[writer], run_id=run_id), run_scenario(scenario)
     assert first.fingerprint == second.fingerprint
-    over_zenoh = run_zenoh(scenario, tmp_path / "z", f"det-{name}", record=True)
+    over_zenoh = run_zenoh(scenario, tmp_path / "z", run_id, record=True)
     assert over_zenoh.fingerprint == first.fingerprint
     assert over_zenoh.dropped == 0 and over_zenoh.forged == 0
+    in_process = (tmp_path / "inproc" / "run.mcap").read_bytes()
+    assert len(in_process) > 10_000 and (tmp_path / "z" / "run.mcap").read_bytes() == in_process
 
 
 RUN_UNDER_SETTING = """
