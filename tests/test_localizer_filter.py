@@ -11,6 +11,7 @@ Trinity (2.48 x 2.48 m, four rooms); the robot drives the central corridor and t
     +-----+--+--+--+
 """
 import math
+from fractions import Fraction
 from pathlib import Path
 from types import MappingProxyType, SimpleNamespace
 
@@ -86,7 +87,11 @@ def test_integer_power_is_the_power_by_products():
     x = np.linspace(0.0, 1.0, 1001)
     for k in (1, 2, 7, 30, 31):
         assert np.allclose(integer_power(x, k), x ** k, rtol=1e-13, atol=0)
-    assert integer_power(x, 1) is not None and np.array_equal(integer_power(x, 1), x)
+    # dyadic bases whose powers are exact in float64: products give them bit for bit, exp(k log x) would not
+    bases = [0.0, 0.25, 0.5, 0.75, 1.0]                 # 3 ** 31 < 2 ** 53: every power below is exact
+    for k in (1, 2, 7, 30, 31):
+        exact = [float(Fraction(b) ** k) for b in bases]
+        assert integer_power(np.array(bases), k).tolist() == exact, k
 
 
 @pytest.mark.parametrize("tracking, power, best_share", [(True, 1, (0.50, 0.56)), (True, 30, (0.95, 0.98)),

@@ -68,8 +68,10 @@ def test_killed_while_waiting_keeps_every_flushed_tick(tmp_path):
 def test_killed_while_writing_keeps_a_consistent_prefix(tmp_path):
     kill_writer(tmp_path, flushed=200, keep_going=True)
     reader = RunReader(tmp_path / "run", quiet=True)
-    assert assert_prefix_of_synthetic(reader) >= 200
-    assert reader.fingerprint == reader.fingerprint_at(reader.last_tick)
+    count = assert_prefix_of_synthetic(reader)
+    assert count >= 200 and reader.last_tick == count - 1
+    written = list(synthetic.ticks(count + 1, particles=50))   # what the writer made, one tick past the cut
+    assert reader.fingerprint == written[count - 1].fingerprint != written[count].fingerprint
 
 
 @pytest.fixture

@@ -8,6 +8,7 @@
 """
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -272,7 +273,17 @@ def test_a_localizer_replays_against_a_recorded_sensor_stream(tmp_path):
     toml.write_text(toml.read_text().replace("particles = 500", "particles = 100"))  # trinity has a localizer
     scenario = load_scenario(toml).with_overrides(ticks=40)
     writer = RunWriter(tmp_path / "run" / "run.mcap", scenario, "trinity-localizer", list(scenario.role_names))
-    result = bus_inproc.run_scenario(scenario, sinks=[writer], run_id="trinity-localizer")
+    headings = {"thesis": {}, "amcl": {}}
+
+    def heading_of(name):
+        return lambda tick, writes: headings[name].__setitem__(tick, writes["localizer/estimate"]["theta_rad"]) \
+            if "localizer/estimate" in writes else None
+
+    result = bus_inproc.run_scenario(scenario, sinks=[writer], run_id="trinity-localizer",
+                                     observer=heading_of("thesis"))
+    # the same run with AMCL live (the scripted tour never reads the estimate, so the world is the same)
+    bus_inproc.run_scenario(scenario, observer=heading_of("amcl"),
+                            impl_overrides={"localizer": "localizer.participant:AmclLocalizer"})
     same = replay(tmp_path / "run", live=["localizer"])
     assert same.equal and same.fingerprint == result.fingerprint and "world" in same.played
     other = replay(tmp_path / "run", live=["localizer"],
@@ -280,4 +291,5 @@ def test_a_localizer_replays_against_a_recorded_sensor_stream(tmp_path):
     assert not other.equal
     assert (other.first_divergence.key, other.first_divergence.role) == ("localizer/estimate", "localizer")
     assert set(other.differing) <= {k for k in RunReader(tmp_path / "run").channels() if k.startswith("localizer/")}
-    assert 0.0 <= other.max_abs_difference["localizer/estimate.theta_rad"] <= np.pi
+    largest = max(abs(math.remainder(headings["amcl"][t] - headings["thesis"][t], math.tau)) for t in headings["amcl"])
+    assert largest > 0.01 and other.max_abs_difference["localizer/estimate.theta_rad"] == pytest.approx(largest)
