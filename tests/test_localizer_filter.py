@@ -131,12 +131,17 @@ def test_kidnapped_robot_is_relocalized():
     modes = []
     errors, localized = drive(mcl, robot, 1100, lambda k, r: (kidnap(k, r), modes.append(mcl.tracking)))
     assert errors[140] < 0.05 and errors[150:160].max() > 0.5   # was right, then wrong after the kidnap
-    assert np.median(errors[-100:]) < 0.15                # found again (in room1, within 15 cm)
     modes = np.array(modes)                               # the mode each cycle started in
     assert modes[:150].all()                              # a believed start tracks ...
     assert not modes[150:].all()                          # ... a relocalization after the kidnap searches ...
     first_search = 150 + int(np.argmin(modes[150:]))
-    assert modes[first_search:].any() == localized[first_search:].any()   # ... until localized again
+    assert localized[first_search:].any()                 # ... until localized again ...
+    found = first_search + int(np.argmax(localized[first_search:]))
+    assert found - 150 < 1664                             # within Table 7.4's range (500: 288-1664 cycles)
+    assert modes[found + 1:].all()                        # ... and then tracks again
+    # measured: localized again 767 cycles after the kidnap, then 9.8 cm median error (the filter settles
+    # about 10 cm off on room1's small loop); 12 cm leaves room for the seeds' spread, not for a lost pose
+    assert np.median(errors[-100:]) < 0.12
 
 
 def filter_case(tracking, changes_m):

@@ -60,7 +60,9 @@ def write_scenario(tmp_path: Path, extra: str = "", particles: int = 200) -> Pat
     return path
 
 
-def run_ticks(scenario, ticks=6, corrupt=False):
+def run_ticks(scenario, ticks=6, corrupt=False, trail=None):
+    """Step the localizer `ticks` times on a synthetic robot driving north from (1.15, 0.2); `trail`: a list
+    that receives the robot's true pose (x, y, theta) after each of its ticks."""
     spec = scenario.role("localizer")
     loc = Localizer()
     loc.setup(Context("localizer", scenario, spec.params, R250(99), scenario.dt_s, scenario.seed))
@@ -73,6 +75,8 @@ def run_ticks(scenario, ticks=6, corrupt=False):
         snap = Snapshot("localizer", tick, frozenset(Localizer.reads), dict(entries))
         outputs.append(encode_value(loc.step(tick, snap)))
         encoders, readings = robot.tick()
+        if trail is not None:
+            trail.append(robot.pose.copy())
         if corrupt and tick == 2:
             readings = readings.copy()
             readings[3] = np.nan
@@ -96,16 +100,22 @@ def test_bad_params_are_scenario_errors(tmp_path):
             load_scenario(write_scenario(tmp_path, extra))
 
 
-def test_entries_and_nonfinite_readings_are_counted(tmp_path):
+TRACK_TICKS = 60   # 3 s at 0.04 m/s: the robot is 12 cm from its start
+
+
+def test_entries_and_nonfinite_readings_are_counted_and_the_estimate_follows_the_robot(tmp_path):
     scenario = load_scenario(write_scenario(tmp_path, 'init = "known"'))
-    loc, outputs = run_ticks(scenario, corrupt=True)
+    trail = []
+    loc, outputs = run_ticks(scenario, ticks=TRACK_TICKS, corrupt=True, trail=trail)
     from bus.codec import decode_value
     last = decode_value(outputs[-1])
     est = last["estimate"]
     assert set(est) == {"x_m", "y_m", "theta_rad", "probability", "dispersion_m", "grouped", "localized",
                         "cycles_localized"}
     assert all(math.isfinite(est[k]) for k in ("x_m", "y_m", "theta_rad", "probability", "dispersion_m"))
-    assert math.hypot(est["x_m"] - 1.15, est["y_m"] - 0.2) < 0.1
+    seen = trail[-2]                                       # the last step used the sensing of the tick before
+    assert math.hypot(seen[0] - 1.15, seen[1] - 0.2) > 0.08   # the robot left its start: a frozen filter fails
+    assert math.hypot(est["x_m"] - seen[0], est["y_m"] - seen[1]) < 0.03
     assert last["particles"].shape == (200, 4) and last["filtered"]["points"].shape[1] == 2
     assert last["dropped"] == 1
 
