@@ -17,10 +17,19 @@ def test_run_inproc_prints_a_summary_and_json_last_line(tmp_path):
 
 
 def test_seed_and_ticks_overrides_change_the_run(tmp_path):
-    base = last_json(run_cli("run", "counters", "--transport", "inproc", "--no-record", "--json").stdout)
-    other = last_json(run_cli("run", "counters", "--transport", "inproc", "--no-record", "--json",
-                              "--seed", "5", "--ticks", "50").stdout)
-    assert other["ticks"] == 50 and other["fingerprint"] != base["fingerprint"]
+    """Each override alone: --seed 5 is the run of seed 5 (same length), --ticks 50 the first 50 ticks of
+    seed 1's run."""
+    from bus.inproc import run_scenario
+    from scenarios.loader import load_scenario
+
+    def run(*extra):
+        return last_json(run_cli("run", "counters", "--transport", "inproc", "--no-record", "--json", *extra).stdout)
+
+    counters = load_scenario("counters")
+    base, seeded, shorter = run(), run("--seed", "5"), run("--ticks", "50")
+    assert base["ticks"] == seeded["ticks"] == 200 and shorter["ticks"] == 50
+    assert seeded["fingerprint"] == run_scenario(counters.with_overrides(seed=5)).fingerprint != base["fingerprint"]
+    assert shorter["fingerprint"] == run_scenario(counters.with_overrides(ticks=50)).fingerprint != base["fingerprint"]
 
 
 def test_unknown_scenario_is_a_one_line_error_with_exit_code_2():

@@ -4,11 +4,13 @@
     no credentials --connect--> router: refused
 """
 import random
+import re
 import threading
 
 import pytest
+import zenoh
 
-from bus.acl import client_config
+from bus.acl import Credentials, client_config
 from bus.codec import Envelope
 from bus.inproc import run_scenario
 from bus.keys import RunKeys
@@ -69,13 +71,18 @@ def test_another_roles_credentials_cannot_put_on_a_roles_keys(counters, tmp_path
 
 
 def test_a_client_without_credentials_cannot_connect(counters, tmp_path):
+    """Refused for its credentials alone: zenoh's error names the endpoint it could not join (it does not
+    say why), and the same endpoint, a moment later, takes the right password."""
     stack = LocalStack(counters, tmp_path, "own-2", record=False)
+    refused = rf"Unable to connect to any of \[Single\({re.escape(stack.endpoint)}\)\]"
     try:
         stack.start_router()
-        with pytest.raises(Exception):
+        with pytest.raises(zenoh.ZError, match=refused):
             ZenohTransport(client_config([stack.endpoint], None, None))
-        with pytest.raises(Exception):
+        with pytest.raises(zenoh.ZError, match=refused):
             ZenohTransport(client_config([stack.endpoint], "alpha", "not-the-password"))
+        password = Credentials.read(stack.secrets).passwords["alpha"]
+        ZenohTransport(client_config([stack.endpoint], "alpha", password)).close()   # the control
     finally:
         stack.stop()
 
@@ -130,3 +137,37 @@ def test_fuzzing_every_key_in_process_changes_nothing_and_is_all_counted(counter
     per_tick_subscribers = 3 * (2 + 3 + 1 + 1 + 5 + 1 + 0)
     assert fuzzed.dropped + fuzzed.forged == per_tick_subscribers * fuzzed.ticks
     assert expected.dropped == expected.forged == 0
+
+
+def test_fuzzing_every_key_over_zenoh_changes_nothing_and_is_counted(counters, tmp_path):
+    """The same garbage over a Zenoh router (its ACL off, so one client reaches every key): the run ends
+    with the in-process fingerprint and the roles count what they received."""
+    scenario = counters.with_overrides(ticks=150)
+    expected = run_scenario(scenario)
+    stack = LocalStack(scenario, tmp_path, "fuzz-zenoh", record=False, acl=False)
+    keys = RunKeys(stack.run_id)
+    rng = random.Random(7)
+    targets = [keys.bb(k) for k in ("alpha/count", "beta/count", "gamma/seen", "director/events")]
+    targets += [keys.grant, keys.done("alpha")]
+    sent = [0]
+    try:
+        stack.start_router()
+        stack.start_roles()
+        fuzzer = connect(stack.endpoint, "operator", stack.secrets)
+
+        def inject(_tick, _grant):
+            for key in targets:
+                for _ in range(3):
+                    fuzzer.put(key, bytes(rng.getrandbits(8) for _ in range(rng.randrange(0, 40))))
+                    sent[0] += 1
+
+        summary = run_conductor(scenario, stack.endpoint, stack.run_id, stack.secrets, False, 30.0, on_tick=inject)
+        fuzzer.close()
+    finally:
+        stack.stop()
+    assert summary.error is None and sent[0] == 3 * len(targets) * scenario.ticks
+    assert summary.fingerprint == expected.fingerprint
+    # readers of the four entries and the grant's five nodes count each sample; the last ticks' garbage
+    # can land after a role's final done, so at least nine tenths of it must be counted
+    counted = summary.dropped + summary.forged
+    assert 0.9 * 3 * (2 + 3 + 1 + 1 + 5 + 1) * scenario.ticks <= counted <= 3 * 13 * scenario.ticks

@@ -4,15 +4,47 @@
 """
 import os
 import signal
+import threading
 import time
 
 import pytest
 
+from bus.acl import OPERATOR
 from bus.errors import SimulationError
 from bus.inproc import run_scenario
+from bus.keys import RunKeys
 from bus.launcher import LocalStack, run_zenoh
-from bus.process import run_conductor
+from bus.process import connect, run_conductor
 from scenarios.loader import load_scenario
+
+
+class AliveWatch:
+    """The run's liveliness tokens as the operator sees them: role -> instances present."""
+
+    def __init__(self, stack: LocalStack):
+        self.transport = connect(stack.endpoint, OPERATOR, stack.secrets)
+        self.present: dict[str, set[str]] = {}
+        self.changed = threading.Condition()
+        self.transport.watch_alive(RunKeys(stack.run_id).alive_all, self._on_alive)
+        self.thread = threading.Thread(target=self.transport.loop.run, daemon=True)
+        self.thread.start()
+
+    def _on_alive(self, keyexpr: str, alive: bool) -> None:
+        role, instance = keyexpr.split("/")[-2:]
+        with self.changed:
+            instances = self.present.setdefault(role, set())
+            (instances.add if alive else instances.discard)(instance)
+            self.changed.notify_all()
+
+    def wait(self, condition, timeout_s: float = 30.0) -> bool:
+        """Block until condition(present) holds or timeout_s passes; whether it holds."""
+        with self.changed:
+            return self.changed.wait_for(lambda: condition(self.present), timeout_s)
+
+    def close(self) -> None:
+        self.transport.loop.stop()
+        self.thread.join(2)
+        self.transport.close()
 
 
 @pytest.fixture(scope="module")
@@ -93,7 +125,11 @@ def test_roles_started_before_the_conductor_are_found_by_its_roll_call(counters,
     try:
         stack.start_router()
         stack.start_roles()
-        time.sleep(4.0)  # every role is up and has said hello to nobody
+        watch = AliveWatch(stack)
+        everyone = [*counters.role_names, "recorder"]
+        up = watch.wait(lambda present: all(present.get(r) for r in everyone))  # each has said hello to nobody
+        watch.close()
+        assert up, f"not every role came up: {watch.present}"
         summary = run_conductor(counters, stack.endpoint, stack.run_id, stack.secrets, True, 20.0)
     finally:
         stack.stop()
@@ -103,22 +139,27 @@ def test_roles_started_before_the_conductor_are_found_by_its_roll_call(counters,
 
 def test_a_second_instance_of_a_role_is_refused_and_the_run_does_not_fork(counters, tmp_path):
     stack = LocalStack(counters.with_overrides(ticks=3000), tmp_path, "twice", record=False)
-    intruder = []
+    intruder, arrived = [], []
 
     def on_tick(tick, _grant):
         if tick == 50 and not intruder:
             intruder.append(stack._spawn("alpha-again", ["node", "alpha", *stack.common(), "--connect",
                                                          stack.endpoint, "--credentials", str(stack.secrets)]))
-            time.sleep(8.0)  # hold the clock while the intruder starts and says hello
+            # hold the clock until the intruder is connected (a second alpha instance), so that its hello
+            # comes while the run is still going
+            arrived.append(watch.wait(lambda present: len(present.get("alpha", ())) == 2))
 
     try:
         stack.start_router()
         stack.start_roles()
+        watch = AliveWatch(stack)
         summary = run_conductor(stack.scenario, stack.endpoint, stack.run_id, stack.secrets, False, 30.0,
                                 on_tick=on_tick)
         code = intruder[0].wait(timeout=30)
+        watch.close()
     finally:
         stack.stop()
+    assert arrived == [True], "the second alpha never connected"
     assert summary.fingerprint == run_scenario(stack.scenario).fingerprint
     assert summary.steps["alpha"] == 3000
     log = (tmp_path / "logs" / "alpha-again.log").read_text()
