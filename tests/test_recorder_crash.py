@@ -212,7 +212,7 @@ def test_a_segment_of_another_run_is_refused(tmp_path, closed_run):
 def test_a_recorder_process_killed_mid_run_over_zenoh_leaves_every_tick(tmp_path):
     """counters over a local Zenoh router; the recorder process is SIGKILLed when tick 80 closes and
     started again: the run pauses, the new recorder continues in run.001.mcap, nothing is missing."""
-    launcher = pytest.importorskip("bus.launcher")
+    from bus import launcher
     from bus.conductor import RECORDER
     from bus.inproc import run_scenario
     from bus.process import run_conductor

@@ -14,14 +14,13 @@ from typing import Any
 import numpy as np
 import pytest
 
+import bus.inproc as bus_inproc
 from bus.participant import Participant
 from recorder.errors import RecordingError
 from recorder.reader import RunReader
 from recorder.replay import max_abs_difference, replay
 from recorder.writer import RunWriter
 from scenarios.loader import load_scenario
-
-bus_inproc = pytest.importorskip("bus.inproc")
 
 TOML = """\
 [run]
@@ -225,10 +224,6 @@ def test_a_recording_with_another_seed_replays_with_that_seed(tmp_path):
 
 
 def test_trinity_replays_with_the_world_live_against_the_recorded_driver(tmp_path):
-    from scenarios.loader import list_scenarios
-
-    if "trinity" not in list_scenarios():
-        pytest.skip("the trinity scenario is not in this tree")
     scenario = load_scenario("trinity").with_overrides(ticks=120)
     writer = RunWriter(tmp_path / "run.mcap", scenario, "trinity-check", list(scenario.role_names))
     result = bus_inproc.run_scenario(scenario, sinks=[writer], run_id="trinity-check")
@@ -260,13 +255,9 @@ def test_a_recording_of_another_scenario_version_is_reported_before_replaying(co
 def test_a_localizer_replays_against_a_recorded_sensor_stream(tmp_path):
     """trinity with a localizer: the localizer alone live reproduces the run; another localizer
     implementation against the same recorded stream is reported from its first estimate on."""
-    import importlib.util
     import shutil
 
-    from scenarios.loader import SCENARIOS_DIR, list_scenarios
-
-    if "trinity" not in list_scenarios() or importlib.util.find_spec("localizer.participant") is None:
-        pytest.skip("the trinity scenario or the localizer role is not in this tree")
+    from scenarios.loader import SCENARIOS_DIR
     folder = tmp_path / "scenario"
     shutil.copytree(SCENARIOS_DIR / "trinity", folder)
     toml = folder / "scenario.toml"

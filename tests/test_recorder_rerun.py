@@ -4,7 +4,6 @@
 """
 from __future__ import annotations
 
-import importlib.util
 import shutil
 import subprocess
 import sys
@@ -84,8 +83,7 @@ def test_rrd_is_written_beside_the_recording_and_verifies(rrd):
 def test_rrd_holds_maps_poses_particles_rays_and_metrics(rrd):
     printed = run_rerun("rrd", "print", str(rrd))
     assert printed.returncode == 0, printed.stderr
-    if importlib.util.find_spec("world.participant") is not None:
-        assert "/world/mesh" in printed.stdout
+    assert "/world/mesh" in printed.stdout
     for path in ("/world/robot/footprint", "/world/map/walls", "/world/map/regions", "/world/robot/truth", "/world/robot/estimate",
                  "/world/localizer/particles", "/world/rays/world/ranges", "/metrics/error_m",
                  "/metrics/probability", "/metrics/dispersion_m", "/status/events/fault"):
