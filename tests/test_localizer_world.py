@@ -58,8 +58,9 @@ def test_with_unmapped_changes_the_tracking_filter_keeps_the_known_start():
     ignoring the sensors that disagree with the map keeps the estimate; without it the pose is lost."""
     job = {"scenario": "trinity_dynamic3", "seed": 1, "impl": "thesis", "params": {"particles": 500, "init": "known"}}
     with_filter = run_job(job)["metrics"]
-    assert with_filter["error_all_mean_cm"] < 2.0 and with_filter["error_all_max_cm"] < 10.0
-    assert with_filter["relocalizations"] == 0 and with_filter["cycles_localized"] > 2000
+    # measured (seed 1): 0.90 cm mean, 6.3 cm max, 2557 cycles localized; the README's ten seeds: 0.95 cm, 2461
+    assert with_filter["error_all_mean_cm"] < 1.25 and with_filter["error_all_max_cm"] < 8.0
+    assert with_filter["relocalizations"] == 0 and with_filter["cycles_localized"] > 2300
     assert with_filter["filtered_mean"] > 2
     thesis_filter = run_job({**job, "params": {**job["params"], "tracking_filter": False}})["metrics"]
     assert thesis_filter["error_all_mean_cm"] > 5 * with_filter["error_all_mean_cm"]
@@ -78,12 +79,17 @@ def test_kidnapped_robot_is_relocalized():
 
 
 @pytest.mark.slow
-def test_global_localization_with_1000_particles_succeeds_9_of_10():
+def test_global_localization_with_1000_particles_succeeds_10_of_10_at_about_1_2_cm():
+    """The README's row for 1,000 particles (seeds 1-10). Measured: every seed localized, after 689 cycles
+    on average; real error after localizing 0.83-1.78 cm per seed, 1.23 cm over the ten. The bounds add
+    about a quarter for a change that moves the seeds' figures, not for a seed that is lost."""
     jobs = [{"scenario": "trinity", "seed": s, "impl": "thesis", "params": {"particles": 1000, "init": "uniform"}}
             for s in range(1, 11)]
-    results = run_all(jobs, 2, progress=False)
-    ok = [r["metrics"] for r in results if r["metrics"]["localized"] and r["metrics"]["error_mean_cm"] < 5.0]
-    assert len(ok) >= 9
+    results = [r["metrics"] for r in run_all(jobs, 2, progress=False)]
+    assert all(m["localized"] for m in results)
+    assert np.mean([m["cycles_to_localize"] for m in results]) < 850
+    assert max(m["error_mean_cm"] for m in results) < 2.25
+    assert np.mean([m["error_mean_cm"] for m in results]) < 1.5
 
 
 @pytest.mark.parametrize("init", ["uniform", "known"])          # searching; tracking from the first cycle
