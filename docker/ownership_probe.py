@@ -8,7 +8,9 @@ While the run goes on: a client with no credentials and one with a wrong passwor
 every reader (its own credentials) subscribes to the whole blackboard and waits for writes of every
 role in --roles; the forger, logged in as another user, puts --puts envelopes on --target that claim
 its owner and carry {"op": "forged"}; the readers then wait for more honest writes, so that any
-forged sample the router let through would have come before them. Prints one JSON line:
+forged sample the router let through would have come before them. With --control (against a router
+started with --no-acl, and --roles "" when no run goes on there), the readers wait for the forged samples
+instead: the same puts arrive when the router does not stop them. Prints one JSON line:
 {"anonymous_refused", "wrong_password_refused", "puts", "readers": {user: {"forged", "honest":
 {role: n}, "after_flood"}}, "error"}.
 """
@@ -101,7 +103,7 @@ def probe(args) -> dict:
         loop.run(until=lambda: condition() or time.monotonic() > deadline)
         return condition()
 
-    roles = args.roles.split(",")
+    roles = [role for role in args.roles.split(",") if role]
     if not wait(lambda: all(set(roles) <= set(r.honest) for r in readers)):
         report["error"] = f"the readers did not see writes of every role of {roles} within {args.timeout} s"
     else:
@@ -110,7 +112,16 @@ def probe(args) -> dict:
             forger.put(key, Envelope(seq, owner, seq, {"op": FORGED_OP, "seq": seq}).encode())
             report["puts"] = seq
         flooded = {r.user: r.total_honest for r in readers}
-        if not wait(lambda: all(r.total_honest - flooded[r.user] >= AFTER_FLOOD_SAMPLES for r in readers)):
+        if args.control:   # until every put has arrived or none has for 2 s; what arrived is reported
+            last = {"count": -1, "at": time.monotonic()}
+
+            def settled() -> bool:
+                count = sum(r.forged for r in readers)
+                if count != last["count"]:
+                    last.update(count=count, at=time.monotonic())
+                return count >= args.puts * len(readers) or time.monotonic() - last["at"] > 2.0
+            wait(settled)
+        elif not wait(lambda: all(r.total_honest - flooded[r.user] >= AFTER_FLOOD_SAMPLES for r in readers)):
             report["error"] = "the run stopped writing before the readers saw honest writes after the flood"
         time.sleep(0.3)
         loop.drain()
@@ -133,6 +144,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--roles", required=True, help="comma-separated roles whose writes every reader must see")
     parser.add_argument("--puts", type=int, default=10_000)
     parser.add_argument("--timeout", type=float, default=60.0, help="seconds to wait for each phase")
+    parser.add_argument("--control", action="store_true",
+                        help="after the flood wait for the forged samples, not for honest writes (a router without ACL)")
     print(json.dumps(probe(parser.parse_args(argv))), flush=True)
     return 0
 

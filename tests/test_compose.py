@@ -251,6 +251,47 @@ def test_forged_puts_from_a_container_with_another_roles_secret_never_arrive(for
     assert compose_run["summary"]["fingerprint"] == host_run[0]
 
 
+@pytest.fixture(scope="module")
+def open_router_probe(image, tmp_path_factory) -> dict:
+    """The control of the forging probe: the same puts from a container with world's secret, to a router
+    container started with --no-acl (authentication only) and no run; what the readers received."""
+    base = tmp_path_factory.mktemp("compose-control")
+    secrets = base / "secrets"
+    made = _make_secrets("--scenario", SCENARIO, "--out", str(secrets))
+    assert made.returncode == 0, made.stderr
+    network, router = f"{PROJECT}_open", f"{PROJECT}-open-router"
+    readers = ("operator", *ROLES)
+    mounts = {secrets / user: f"/s/{user}" for user in readers}
+    mounts[REPO / "docker" / "ownership_probe.py"] = "/probe.py"
+    try:
+        subprocess.run(["docker", "network", "create", network], check=True, capture_output=True, timeout=60)
+        subprocess.run(["docker", "run", "-d", "--rm", "--name", router, "--network", network, "--volume",
+                        f"{secrets / 'credentials.txt'}:/s/credentials.txt:ro", image, "router", "--scenario",
+                        SCENARIO, "--seed", str(SEED), "--run-id", RUN_ID, "--listen", "tcp/0.0.0.0:7447",
+                        "--credentials", "/s/credentials.txt", "--no-acl"], check=True, capture_output=True,
+                       timeout=60)
+        probe = _docker_run(network, mounts, "/probe.py", "--connect", f"tcp/{router}:7447", "--run-id", RUN_ID,
+                            "--target", "vital/command", "--forger", "world=/s/world",
+                            *[a for user in readers for a in ("--reader", f"{user}=/s/{user}")],
+                            "--roles", "", "--puts", str(FORGED_PUTS), "--control", "--timeout", "20")
+    finally:
+        subprocess.run(["docker", "rm", "-f", router], capture_output=True, timeout=60)
+        subprocess.run(["docker", "network", "rm", network], capture_output=True, timeout=60)
+    assert probe.returncode == 0, probe.stderr[-3000:]
+    return last_json(probe.stdout)
+
+
+@pytest.mark.docker
+@BUILD_AND_RUN
+def test_without_the_acl_the_same_forged_puts_arrive(open_router_probe):
+    """The control of the test above: its probe would see forged samples if the router let them through."""
+    report = open_router_probe
+    assert report["error"] is None and report["puts"] == FORGED_PUTS
+    assert set(report["readers"]) == {"operator", *ROLES}
+    for user, seen in report["readers"].items():
+        assert seen["forged"] >= FORGED_PUTS // 2, f"{user} received only {seen['forged']} of the forged puts"
+
+
 @pytest.mark.docker
 @BUILD_AND_RUN
 def test_every_role_and_the_operator_still_read_every_roles_writes(forge_report):

@@ -28,6 +28,7 @@ SCENARIO, SEED, TICKS = "trinity", 3, 1500
 RUN_ID = f"{SCENARIO}-s{SEED}"
 SUBNET = "10.77.0"
 PORT = 7447
+CONTROL_PORT = 7448
 ROUTER_ADDRESS = f"{SUBNET}.1"
 ENDPOINT = f"tcp/{ROUTER_ADDRESS}:{PORT}"
 HOSTS = ("router", "alpha", "beta", "gamma")
@@ -35,6 +36,7 @@ ROLES = tuple(load_scenario(SCENARIO).role_names)
 FORGED_PUTS = 10_000
 SIMROB = str(Path(sys.executable).with_name("simrob"))
 RUN_TIMEOUT_S = 180
+CUT_S = 5.0
 
 
 def _ip(*args: str) -> subprocess.CompletedProcess:
@@ -137,6 +139,23 @@ def _wait_for_line(log: Path, text: str, process: subprocess.Popen, timeout_s: f
     assert waited.returncode == 0 and process.poll() is None, log.read_text()[-2000:]
 
 
+def _wait_until_steady(path: Path, steady_s: float, timeout_s: float) -> tuple[float | None, int]:
+    """Wait until the file's size has not changed for steady_s (what was in flight has landed);
+    -> (the time it settled or None after timeout_s, its size)."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    size, since = path.stat().st_size, time.monotonic()
+    while time.monotonic() < deadline:
+        time.sleep(0.05)
+        now = path.stat().st_size
+        if now != size:
+            size, since = now, time.monotonic()
+        elif time.monotonic() - since >= steady_s:
+            return time.monotonic(), size
+    return None, size
+
+
 @pytest.fixture(scope="module")
 def spread_run(hosts, tmp_path_factory) -> dict:
     """The run with each component on its host, and the forging probe on gamma; returns what each printed."""
@@ -207,6 +226,43 @@ def test_forged_puts_from_another_host_never_arrive_and_every_reader_sees_every_
     assert spread_run["summary"]["forged"] == 0
 
 
+@pytest.fixture(scope="module")
+def open_router_probe(hosts, tmp_path_factory) -> dict:
+    """The control of the forging probe: the same puts from gamma, to a router on the router host started
+    with --no-acl (authentication only) and no run; what the readers received."""
+    base = tmp_path_factory.mktemp("netns-control")
+    secrets, logs = base / "secrets", base / "logs"
+    logs.mkdir()
+    _make_secrets(secrets)
+    endpoint = f"tcp/{ROUTER_ADDRESS}:{CONTROL_PORT}"
+    run = ["--scenario", SCENARIO, "--seed", str(SEED), "--ticks", str(TICKS), "--run-id", RUN_ID]
+    processes = []
+    try:
+        router = hosts.popen("router", SIMROB, "router", *run, "--listen", endpoint, "--credentials",
+                             str(secrets / "credentials.txt"), "--no-acl", log=logs / "router.log")
+        processes.append(router)
+        _wait_for_line(logs / "router.log", "listening", router, 30)
+        readers = [a for user in ("operator", *ROLES) for a in ("--reader", f"{user}={secrets / user}")]
+        probe = hosts.popen("gamma", sys.executable, str(REPO / "docker" / "ownership_probe.py"), "--connect",
+                            endpoint, "--run-id", RUN_ID, "--target", "vital/command", "--forger",
+                            f"world={secrets / 'world'}", *readers, "--roles", "", "--puts", str(FORGED_PUTS),
+                            "--control", "--timeout", "20", log=logs / "probe.log")
+        processes.append(probe)
+        assert probe.wait(timeout=120) == 0, (logs / "probe.log").read_text()[-3000:]
+    finally:
+        _stop(processes)
+    return last_json((logs / "probe.log").read_text())
+
+
+def test_without_the_acl_the_same_forged_puts_arrive(open_router_probe):
+    """The control of the test above: its probe would see forged samples if the router let them through."""
+    report = open_router_probe
+    assert report["error"] is None and report["puts"] == FORGED_PUTS
+    assert set(report["readers"]) == {"operator", *ROLES}
+    for user, seen in report["readers"].items():
+        assert seen["forged"] >= FORGED_PUTS // 2, f"{user} received only {seen['forged']} of the forged puts"
+
+
 def test_a_host_cut_off_for_5_s_pauses_and_the_run_ends_unchanged(hosts, host_run, tmp_path):
     """alpha's link to the bridge goes down for 5 s in mid-run (every role and the recorder are there);
     the run waits, goes on when the link is back, and ends with the in-process fingerprint, every tick
@@ -239,16 +295,19 @@ def test_a_host_cut_off_for_5_s_pauses_and_the_run_ends_unchanged(hosts, host_ru
             time.sleep(0.05)
         assert conductor.poll() is None, "the run ended before the link could be cut"
         _ip("-n", hosts.ns("bridge"), "link", "set", alpha_link, "down")
-        time.sleep(0.5)
-        size_cut = recording.stat().st_size
-        time.sleep(4.5)
-        stalled = recording.stat().st_size == size_cut  # nothing can reach the recorder on alpha
+        cut_at = time.monotonic()
+        settled_at, size_cut = _wait_until_steady(recording, steady_s=1.0, timeout_s=CUT_S)
+        stalled = settled_at is not None
+        while stalled and time.monotonic() < cut_at + CUT_S:   # the rest of the 5 s: not one byte more
+            stalled = recording.stat().st_size == size_cut
+            time.sleep(0.05)
         _ip("-n", hosts.ns("bridge"), "link", "set", alpha_link, "up")
         assert conductor.wait(timeout=RUN_TIMEOUT_S) == 0, (logs / "conductor.log").read_text()[-3000:]
         summary = last_json((logs / "conductor.log").read_text())
     finally:
         _ip("-n", hosts.ns("bridge"), "link", "set", alpha_link, "up")
         _stop(processes.values())
+    assert settled_at is not None, f"the recording kept growing for {CUT_S:g} s after alpha was cut off"
     assert stalled, "the run went on while alpha was cut off"
     assert summary["fingerprint"] == host_run[0]
     reader = RunReader(out, quiet=True)
