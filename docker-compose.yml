@@ -112,6 +112,16 @@ services:
     command: localizer
     volumes: [{type: bind, source: "${SECRETS_DIR:-./secrets}/localizer", target: /run/secrets/credentials, read_only: true}]
 
+  functional:
+    <<: *role
+    command: functional
+    volumes: [{type: bind, source: "${SECRETS_DIR:-./secrets}/functional", target: /run/secrets/credentials, read_only: true}]
+
+  deliberative:
+    <<: *role
+    command: deliberative
+    volumes: [{type: bind, source: "${SECRETS_DIR:-./secrets}/deliberative", target: /run/secrets/credentials, read_only: true}]
+
   # Publishes the scenario's [[events]] and the operator's (`simrob goal`, `simrob edit`).
   director:
     <<: *role
