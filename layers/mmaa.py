@@ -1,0 +1,410 @@
+"""MMAA, the map-change monitor (thesis §6.2.5.2, Fig. 6.5): unmapped static obstacles into the map, and
+mapped walls the sensors see through out of it (the thesis's future work, Tab. 7.10).
+
+Insertion, as the thesis describes it: each filtered reading of the best particle (a reading much
+shorter than the map predicts) is a point (x, y) where it hit. A new point within `merge_m` of a
+live one refreshes that one (its life back to T, the duplicate dropped); otherwise it joins the live
+list LP with life T. Every reading decrements every life; at 0 a point leaves LP. Every N readings
+the live points seen at least `min_hits` times move to the definitive list LD. LD is grouped by
+nearest neighbour (single linkage at `cluster_m`), each group outlined (concave hull, a band of
+`pad_m`) and simplified by Douglas–Peucker (`simplify_m`) into a polygon; the polygons enter the map
+when a plan ends or when a confirmed point of LD lies within `path_clearance_m` of the path still to
+drive (which also asks for a new plan).
+
+Moving obstacles stay out: besides the short life in LP, every reading of every sensor (from the
+estimated pose) carves free space along its axis up to the reading; an LD point carved `carve_misses`
+times (a mover that walked away) is dropped, and only LD points that have survived
+`confirm_readings` readings count. A polygon already in the map that later readings see through
+(`filtered.longer`) `removal_evidence` times is taken out again.
+
+Removal: a filtered reading longer than the map predicts crosses the mapped walls between the sensor
+and its hit. Each crossing adds evidence to the `piece_m` long piece of the wall it crosses; a piece
+with `removal_evidence` crossings is gone, and the wall is cut back to its remaining runs
+(`remove` of the wall's id, `add` of `<id>~<j>` per run: open chains, or boxes `wall_thickness_m`
+thick when that is given).
+
+All geometry is + - * / and sqrt on float64, except the outlines (GEOS, double precision, no
+run-time dispatch).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+import shapely
+import shapely.ops
+from shapely.geometry import LineString, MultiPoint, Polygon
+
+from maps.polygon_map import Wall
+
+PREFIX = "mmaa_"
+
+
+@dataclass(frozen=True)
+class MMAAConfig:
+    """The monitor's thresholds (thesis: T = 5; N, the rest ours). Lengths in metres, counts in readings."""
+
+    life_readings: int = 5
+    commit_every: int = 20
+    merge_m: float = 0.01
+    min_hits: int = 2
+    cluster_m: float = 0.05
+    min_cluster_points: int = 4
+    concavity: float = 0.6
+    pad_m: float = 0.01
+    simplify_m: float = 0.01
+    path_clearance_m: float = 0.06
+    confirm_readings: int = 20
+    carve_width_m: float = 0.01
+    carve_margin_m: float = 0.03
+    carve_misses: int = 2
+    removal_evidence: int = 6
+    piece_m: float = 0.05
+    wall_thickness_m: float = 0.0
+
+
+def _segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 2) points, (s, 2) segment starts and ends -> (n, s) distance to each segment and (n, s) the
+    position along it (0..1)."""
+    d = b - a
+    length2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
+    px = points[:, 0:1] - a[None, :, 0]
+    py = points[:, 1:2] - a[None, :, 1]
+    t = (px * d[None, :, 0] + py * d[None, :, 1]) / np.where(length2 > 0, length2, 1.0)[None, :]
+    t = np.clip(t, 0.0, 1.0)
+    ex = px - t * d[None, :, 0]
+    ey = py - t * d[None, :, 1]
+    return np.sqrt(ex * ex + ey * ey), t
+
+
+def crossings(ray_a: np.ndarray, ray_b: np.ndarray, seg_a: np.ndarray, seg_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(r, 2) ray starts/ends, (s, 2) segment starts/ends -> (r, s) bool: the ray crosses the segment,
+    and (r, s) the crossing's position along the segment (0..1)."""
+    r = ray_b - ray_a
+    s = seg_b - seg_a
+    denom = r[:, None, 0] * s[None, :, 1] - r[:, None, 1] * s[None, :, 0]
+    qx = seg_a[None, :, 0] - ray_a[:, None, 0]
+    qy = seg_a[None, :, 1] - ray_a[:, None, 1]
+    safe = np.where(denom != 0, denom, 1.0)
+    t_ray = (qx * s[None, :, 1] - qy * s[None, :, 0]) / safe
+    u_seg = (qx * r[:, None, 1] - qy * r[:, None, 0]) / safe
+    hit = (denom != 0) & (t_ray >= 0) & (t_ray <= 1) & (u_seg >= 0) & (u_seg <= 1)
+    return hit, u_seg
+
+
+def cluster(points: np.ndarray, radius_m: float) -> np.ndarray:
+    """(n, 2) -> (n,) int64 group labels by single linkage (nearest neighbour within radius_m), numbered in
+    order of each group's first point."""
+    n = points.shape[0]
+    labels = np.full(n, -1, dtype=np.int64)
+    if n == 0:
+        return labels
+    dx = points[:, 0:1] - points[None, :, 0]
+    dy = points[:, 1:2] - points[None, :, 1]
+    near = dx * dx + dy * dy <= radius_m * radius_m
+    group = 0
+    for seed in range(n):
+        if labels[seed] >= 0:
+            continue
+        labels[seed] = group
+        frontier = np.array([seed])
+        while frontier.size:
+            reach = near[frontier].any(axis=0) & (labels < 0)
+            labels[reach] = group
+            frontier = np.flatnonzero(reach)
+        group += 1
+    return labels
+
+
+def outline(points: np.ndarray, config: MMAAConfig) -> np.ndarray | None:
+    """(n, 2) points of one obstacle -> (k, 2) polygon outline (counter-clockwise, not closed), or None
+    when the points do not make one."""
+    if points.shape[0] < config.min_cluster_points:
+        return None
+    hull = shapely.concave_hull(MultiPoint([tuple(p) for p in points.tolist()]), ratio=config.concavity)
+    shape = hull.buffer(config.pad_m, quad_segs=2).simplify(config.simplify_m, preserve_topology=True)
+    if not isinstance(shape, Polygon) or shape.is_empty or shape.area <= 0:
+        return None
+    ring = shapely.geometry.polygon.orient(shape, 1.0).exterior
+    pts = np.asarray(ring.coords, dtype=np.float64)[:-1]
+    return pts if pts.shape[0] >= 3 else None
+
+
+@dataclass
+class Inserted:
+    """A polygon MMAA put into the map: its id, outline (k, 2), the LD points it came from, see-through count."""
+
+    id: str
+    points_m: np.ndarray
+    source_m: np.ndarray
+    evidence: int = 0
+
+
+class ChangeMonitor:
+    """The monitor's lists and the edits it made. `walls` are the mapped walls (centre lines) it may cut."""
+
+    def __init__(self, config: MMAAConfig, walls: Sequence[Wall]):
+        self.config = config
+        self.walls = tuple(w for w in walls if not w.solid)
+        self.readings = 0
+        self.live = np.zeros((0, 2))
+        self.live_life = np.zeros(0, dtype=np.int64)
+        self.live_hits = np.zeros(0, dtype=np.int64)
+        self.definitive = np.zeros((0, 2))
+        self.def_misses = np.zeros(0, dtype=np.int64)
+        self.def_since = np.zeros(0, dtype=np.int64)
+        self.inserted: list[Inserted] = []
+        self.removed: list[str] = []          # ids taken out of the map (walls and inserted polygons), in order
+        self.next_id = 0
+        self.version = 0
+        self.ops: list[dict] = []
+        self._pieces = [np.zeros(max(1, int(np.ceil(self._length(w) / config.piece_m))), dtype=np.int64)
+                        for w in self.walls]
+        self._gone = [np.zeros(p.shape[0], dtype=bool) for p in self._pieces]
+        segs = [w.segments() for w in self.walls]
+        self._wall_segments = np.vstack(segs) if segs else np.zeros((0, 4))
+        self._segment_wall = np.concatenate([np.full(s.shape[0], i) for i, s in enumerate(segs)]) if segs \
+            else np.zeros(0, dtype=np.int64)
+
+    @staticmethod
+    def _length(wall: Wall) -> float:
+        s = wall.segments()
+        return float(np.sqrt((s[:, 2] - s[:, 0]) ** 2 + (s[:, 3] - s[:, 1]) ** 2).sum())
+
+    # --- insertion --------------------------------------------------------------------------------
+    def observe(self, points_m: np.ndarray, longer: np.ndarray, origins_m: np.ndarray, max_range_m: np.ndarray,
+                readings_m: np.ndarray) -> None:
+        """One filtered reading of the best particle (while localized): (k, 2) hit points, (k,) longer
+        flags, (k, 2) sensor origins, (k,) max ranges and (k,) readings."""
+        c = self.config
+        self.readings += 1
+        self.live_life = self.live_life - 1
+        shorter = ~longer & (readings_m < max_range_m)
+        for p in points_m[shorter]:
+            if self.live.shape[0]:
+                dx, dy = self.live[:, 0] - p[0], self.live[:, 1] - p[1]
+                d2 = dx * dx + dy * dy
+                near = int(np.argmin(d2))
+                if d2[near] <= c.merge_m * c.merge_m:
+                    self.live_life[near] = c.life_readings
+                    self.live_hits[near] += 1
+                    continue
+            self.live = np.vstack([self.live, p[None, :]])
+            self.live_life = np.append(self.live_life, c.life_readings)
+            self.live_hits = np.append(self.live_hits, 1)
+        keep = self.live_life > 0
+        self.live, self.live_life, self.live_hits = self.live[keep], self.live_life[keep], self.live_hits[keep]
+        if longer.any():
+            o, h, r = origins_m[longer], points_m[longer], readings_m[longer]
+            scale = np.clip((r - c.carve_margin_m) / np.where(r > 0, r, 1.0), 0.0, 1.0)
+            self._see_through(o, o + (h - o) * scale[:, None])
+        if self.readings % c.commit_every == 0:
+            self._promote()
+
+    def _promote(self) -> None:
+        """Every N readings: live points seen often enough move to LD (a duplicate of an LD point renews it)."""
+        c = self.config
+        move = self.live_hits >= c.min_hits
+        for p in self.live[move]:
+            if self.definitive.shape[0]:
+                dx, dy = self.definitive[:, 0] - p[0], self.definitive[:, 1] - p[1]
+                d2 = dx * dx + dy * dy
+                near = int(np.argmin(d2))
+                if d2[near] <= c.merge_m * c.merge_m:
+                    self.def_misses[near] = 0
+                    continue
+            self.definitive = np.vstack([self.definitive, p[None, :]])
+            self.def_misses = np.append(self.def_misses, 0)
+            self.def_since = np.append(self.def_since, self.readings)
+        keep = ~move
+        self.live, self.live_life, self.live_hits = self.live[keep], self.live_life[keep], self.live_hits[keep]
+
+    def carve(self, origins_m: np.ndarray, angles_cos_sin: np.ndarray, ranges_m: np.ndarray) -> None:
+        """Free space along every sensor's axis, from its (s, 2) origin in direction (s, 2) (cos, sin) up to
+        its (s,) reading minus carve_margin_m: live points there leave LP, LD points gain a miss."""
+        c = self.config
+        reach = ranges_m - c.carve_margin_m
+        ok = np.isfinite(ranges_m) & (reach > 0)
+        if not ok.any():
+            return
+        a = origins_m[ok]
+        b = a + angles_cos_sin[ok] * reach[ok, None]
+        if self.live.shape[0]:
+            d, _ = _segment_distance(self.live, a, b)
+            keep = ~(d <= c.carve_width_m).any(axis=1)
+            self.live, self.live_life, self.live_hits = self.live[keep], self.live_life[keep], self.live_hits[keep]
+        if self.definitive.shape[0]:
+            d, _ = _segment_distance(self.definitive, a, b)
+            self.def_misses = self.def_misses + (d <= c.carve_width_m).any(axis=1)
+            keep = self.def_misses < c.carve_misses
+            self.definitive, self.def_misses, self.def_since = \
+                self.definitive[keep], self.def_misses[keep], self.def_since[keep]
+
+    def confirmed(self) -> np.ndarray:
+        """(m,) bool: the LD points that have survived confirm_readings readings."""
+        return self.readings - self.def_since >= self.config.confirm_readings
+
+    def near_path(self, path_m: np.ndarray) -> bool:
+        """Whether a confirmed LD point lies within path_clearance_m of the (j, 2) polyline still to drive."""
+        pts = self.definitive[self.confirmed()]
+        if pts.shape[0] == 0 or path_m.shape[0] == 0:
+            return False
+        path = path_m if path_m.shape[0] > 1 else np.vstack([path_m, path_m])
+        d, _ = _segment_distance(pts, path[:-1], path[1:])
+        return bool((d <= self.config.path_clearance_m).any())
+
+    # --- removal ----------------------------------------------------------------------------------
+    def _see_through(self, origins_m: np.ndarray, hits_m: np.ndarray) -> None:
+        """Readings longer than the map (origins to hits, (r, 2) each): evidence against the wall pieces and
+        inserted polygons they cross."""
+        if self._wall_segments.shape[0]:
+            seg = self._wall_segments
+            hit, u = crossings(origins_m, hits_m, seg[:, 0:2], seg[:, 2:4])
+            for r, s in zip(*np.nonzero(hit)):
+                wall = int(self._segment_wall[s])
+                piece = self._piece_of(wall, int(s), float(u[r, s]))
+                self._pieces[wall][piece] += 1
+        for poly in self.inserted:
+            ring = np.vstack([poly.points_m, poly.points_m[:1]])
+            hit, _ = crossings(origins_m, hits_m, ring[:-1], ring[1:])
+            poly.evidence += int(hit.any(axis=1).sum())
+
+    def _piece_of(self, wall: int, segment: int, u: float) -> int:
+        """The piece index of a crossing at position u of the global segment `segment` of wall `wall`."""
+        segs = self.walls[wall].segments()
+        first = int(np.flatnonzero(self._segment_wall == wall)[0])
+        lengths = np.sqrt((segs[:, 2] - segs[:, 0]) ** 2 + (segs[:, 3] - segs[:, 1]) ** 2)
+        k = segment - first
+        along = float(lengths[:k].sum()) + u * float(lengths[k])
+        return min(int(along / self.config.piece_m), self._pieces[wall].shape[0] - 1)
+
+    # --- into the map -----------------------------------------------------------------------------
+    def commit(self) -> bool:
+        """Put the confirmed LD groups into the map (merged with an inserted polygon they touch) and apply
+        removals with enough evidence. Returns whether the map's edits changed."""
+        c = self.config
+        changed = False
+        for w, pieces in enumerate(self._pieces):
+            gone = pieces >= c.removal_evidence
+            if (gone & ~self._gone[w]).any():
+                self._gone[w] |= gone
+                changed = True
+                if self.walls[w].id not in self.removed:
+                    self.removed.append(self.walls[w].id)
+        for poly in list(self.inserted):
+            if poly.evidence >= c.removal_evidence:
+                self.inserted.remove(poly)
+                self.removed.append(poly.id)
+                changed = True
+        confirmed = self.confirmed()
+        pts = self.definitive[confirmed]
+        if pts.shape[0]:
+            labels = cluster(pts, c.cluster_m)
+            used = np.zeros(pts.shape[0], dtype=bool)
+            for g in range(int(labels.max()) + 1):
+                group = pts[labels == g]
+                target = self._touching(group)
+                source = group if target is None else np.vstack([target.source_m, group])
+                shape = outline(source, c)
+                if shape is None:
+                    continue
+                used |= labels == g
+                changed = True
+                if target is None:
+                    self.inserted.append(Inserted(f"{PREFIX}{self.next_id}", shape, source))
+                    self.next_id += 1
+                else:
+                    target.points_m, target.source_m, target.evidence = shape, source, 0
+            index = np.flatnonzero(confirmed)[used]
+            keep = np.ones(self.definitive.shape[0], dtype=bool)
+            keep[index] = False
+            self.definitive, self.def_misses, self.def_since = \
+                self.definitive[keep], self.def_misses[keep], self.def_since[keep]
+        if changed:
+            self.version += 1
+            self.ops = self._ops()
+        return changed
+
+    def _touching(self, group: np.ndarray) -> Inserted | None:
+        """The first inserted polygon within cluster_m of any point of the group."""
+        for poly in self.inserted:
+            ring = np.vstack([poly.points_m, poly.points_m[:1]])
+            d, _ = _segment_distance(group, ring[:-1], ring[1:])
+            if (d <= self.config.cluster_m).any():
+                return poly
+        return None
+
+    def _runs(self, w: int) -> list[np.ndarray]:
+        """The remaining runs of wall w as (k, 2) chains, pieces gone cut out."""
+        wall, gone = self.walls[w], self._gone[w]
+        line = LineString(wall.points_m.tolist() + ([wall.points_m[0].tolist()] if wall.closed else []))
+        length, piece = line.length, self.config.piece_m
+        runs, start = [], None
+        for k in range(gone.shape[0] + 1):
+            if k < gone.shape[0] and not gone[k]:
+                start = k if start is None else start
+                continue
+            if start is not None:
+                a, b = start * piece, min(k * piece, length)
+                sub = shapely.ops.substring(line, a, b)
+                if sub.length > 0:
+                    runs.append(np.asarray(sub.coords, dtype=np.float64))
+                start = None
+        return runs
+
+    def _ops(self) -> list[dict]:
+        """Every edit since the start, for `functional/map_updates` (maps.PolygonMap.with_updates)."""
+        ops: list[dict] = []
+        half = self.config.wall_thickness_m / 2
+        for w, gone in enumerate(self._gone):
+            if not gone.any():
+                continue
+            wall_id = self.walls[w].id
+            ops.append({"op": "remove", "id": wall_id})
+            for j, run in enumerate(self._runs(w)):
+                if half > 0:
+                    box = LineString(run.tolist()).buffer(half, cap_style="square", join_style="mitre")
+                    pts = np.asarray(shapely.geometry.polygon.orient(box, 1.0).exterior.coords)[:-1]
+                    ops.append({"op": "add", "id": f"{wall_id}~{j}", "points_m": pts, "closed": True})
+                else:
+                    ops.append({"op": "add", "id": f"{wall_id}~{j}", "points_m": run, "closed": False})
+        for poly in self.inserted:
+            ops.append({"op": "add", "id": poly.id, "points_m": poly.points_m, "closed": True})
+        return ops
+
+    # --- entries and checkpoint -------------------------------------------------------------------
+    def map_updates(self) -> dict:
+        """The `functional/map_updates` entry."""
+        return {"version": int(self.version), "ops": [dict(op) for op in self.ops]}
+
+    def entry(self) -> dict:
+        """The `functional/mmaa` entry."""
+        return {"live_m": self.live.copy(), "definitive_m": self.definitive.copy(),
+                "inserted": [{"id": p.id, "points_m": p.points_m.copy()} for p in self.inserted],
+                "removed": list(self.removed)}
+
+    def state(self) -> dict[str, Any]:
+        return {"readings": self.readings, "live": self.live, "live_life": self.live_life,
+                "live_hits": self.live_hits, "definitive": self.definitive, "def_misses": self.def_misses,
+                "def_since": self.def_since, "next_id": self.next_id, "version": self.version,
+                "removed": list(self.removed), "pieces": list(self._pieces), "gone": list(self._gone),
+                "inserted": [{"id": p.id, "points_m": p.points_m, "source_m": p.source_m, "evidence": p.evidence}
+                             for p in self.inserted]}
+
+    def restore(self, state: dict[str, Any]) -> None:
+        self.readings = int(state["readings"])
+        self.live = np.asarray(state["live"], dtype=np.float64).reshape(-1, 2)
+        self.live_life = np.asarray(state["live_life"], dtype=np.int64)
+        self.live_hits = np.asarray(state["live_hits"], dtype=np.int64)
+        self.definitive = np.asarray(state["definitive"], dtype=np.float64).reshape(-1, 2)
+        self.def_misses = np.asarray(state["def_misses"], dtype=np.int64)
+        self.def_since = np.asarray(state["def_since"], dtype=np.int64)
+        self.next_id, self.version = int(state["next_id"]), int(state["version"])
+        self.removed = list(state["removed"])
+        self._pieces = [np.asarray(p, dtype=np.int64) for p in state["pieces"]]
+        self._gone = [np.asarray(g, dtype=bool) for g in state["gone"]]
+        self.inserted = [Inserted(p["id"], np.asarray(p["points_m"], dtype=np.float64).reshape(-1, 2),
+                                  np.asarray(p["source_m"], dtype=np.float64).reshape(-1, 2), int(p["evidence"]))
+                         for p in state["inserted"]]
+        self.ops = self._ops()
