@@ -305,7 +305,7 @@ class Functional(Participant):
             angle = estimate[2] + self.layout.yaw_rad
             direction = np.column_stack([detmath.cos(angle), detmath.sin(angle)])
             usable = np.isfinite(ranges)
-            self.mmaa.carve(origins[usable], direction[usable], ranges[usable])
+            self.mmaa.carve(origins[usable], direction[usable], ranges[usable], self.layout.max_m[usable])
 
     def _inputs(self, tick: int, estimate: tuple | None, localized: bool, ranges: np.ndarray | None,
                 plan_new: bool) -> Inputs:

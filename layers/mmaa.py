@@ -18,8 +18,10 @@ times (a mover that walked away) is dropped, and only LD points that have surviv
 (`filtered.longer`) `removal_evidence` times is taken out again.
 
 Removal: a filtered reading longer than the map predicts crosses the mapped walls between the sensor
-and its hit. Each crossing adds evidence to the `piece_m` long piece of the wall it crosses; a piece
-with `removal_evidence` crossings is gone, and the wall is cut back to its remaining runs
+and its hit. Each crossing (not within `end_margin_m` of a wall's ends, where door jambs and the
+estimate's error make it ambiguous, nor at a grazing angle below `min_crossing_sine`) adds evidence
+to the `piece_m` long piece of the wall it crosses, and every reading that ends on a piece counts
+against it; a piece whose evidence exceeds its confirmations by `removal_evidence` is gone, and the wall is cut back to its remaining runs
 (`remove` of the wall's id, `add` of `<id>~<j>` per run: open chains, or boxes `wall_thickness_m`
 thick when that is given).
 
@@ -61,6 +63,8 @@ class MMAAConfig:
     carve_misses: int = 2
     removal_evidence: int = 6
     piece_m: float = 0.05
+    end_margin_m: float = 0.05
+    min_crossing_sine: float = 0.5
     wall_thickness_m: float = 0.0
 
 
@@ -78,9 +82,11 @@ def _segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple
     return np.sqrt(ex * ex + ey * ey), t
 
 
-def crossings(ray_a: np.ndarray, ray_b: np.ndarray, seg_a: np.ndarray, seg_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(r, 2) ray starts/ends, (s, 2) segment starts/ends -> (r, s) bool: the ray crosses the segment,
-    and (r, s) the crossing's position along the segment (0..1)."""
+def crossings(ray_a: np.ndarray, ray_b: np.ndarray, seg_a: np.ndarray, seg_b: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(r, 2) ray starts/ends, (s, 2) segment starts/ends -> (r, s) bool: the ray crosses the segment; (r, s)
+    the crossing's position along the segment (0..1) and along the ray (0..1); (r, s) |sin| of the angle
+    between ray and segment."""
     r = ray_b - ray_a
     s = seg_b - seg_a
     denom = r[:, None, 0] * s[None, :, 1] - r[:, None, 1] * s[None, :, 0]
@@ -90,7 +96,10 @@ def crossings(ray_a: np.ndarray, ray_b: np.ndarray, seg_a: np.ndarray, seg_b: np
     t_ray = (qx * s[None, :, 1] - qy * s[None, :, 0]) / safe
     u_seg = (qx * r[:, None, 1] - qy * r[:, None, 0]) / safe
     hit = (denom != 0) & (t_ray >= 0) & (t_ray <= 1) & (u_seg >= 0) & (u_seg <= 1)
-    return hit, u_seg
+    norms = np.sqrt((r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]))[:, None] * \
+        np.sqrt((s[:, 0] * s[:, 0] + s[:, 1] * s[:, 1]))[None, :]
+    sine = np.abs(denom) / np.where(norms > 0, norms, 1.0)
+    return hit, u_seg, t_ray, sine
 
 
 def cluster(points: np.ndarray, radius_m: float) -> np.ndarray:
@@ -162,10 +171,15 @@ class ChangeMonitor:
         self._pieces = [np.zeros(max(1, int(np.ceil(self._length(w) / config.piece_m))), dtype=np.int64)
                         for w in self.walls]
         self._gone = [np.zeros(p.shape[0], dtype=bool) for p in self._pieces]
+        self._seen = [np.zeros(p.shape[0], dtype=np.int64) for p in self._pieces]
         segs = [w.segments() for w in self.walls]
         self._wall_segments = np.vstack(segs) if segs else np.zeros((0, 4))
         self._segment_wall = np.concatenate([np.full(s.shape[0], i) for i, s in enumerate(segs)]) if segs \
             else np.zeros(0, dtype=np.int64)
+        d = self._wall_segments[:, 2:4] - self._wall_segments[:, 0:2]
+        self._segment_length = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+        self._first_segment = np.searchsorted(self._segment_wall, np.arange(len(self.walls)))
+        self._wall_length = np.array([self._length(w) for w in self.walls])
 
     @staticmethod
     def _length(wall: Wall) -> float:
@@ -220,14 +234,18 @@ class ChangeMonitor:
         keep = ~move
         self.live, self.live_life, self.live_hits = self.live[keep], self.live_life[keep], self.live_hits[keep]
 
-    def carve(self, origins_m: np.ndarray, angles_cos_sin: np.ndarray, ranges_m: np.ndarray) -> None:
+    def carve(self, origins_m: np.ndarray, angles_cos_sin: np.ndarray, ranges_m: np.ndarray,
+              max_m: np.ndarray) -> None:
         """Free space along every sensor's axis, from its (s, 2) origin in direction (s, 2) (cos, sin) up to
-        its (s,) reading minus carve_margin_m: live points there leave LP, LD points gain a miss."""
+        its (s,) reading minus carve_margin_m: live points there leave LP, LD points gain a miss. A
+        reading below its (s,) max_m that ends on a mapped wall confirms it (against its removal)."""
         c = self.config
         reach = ranges_m - c.carve_margin_m
         ok = np.isfinite(ranges_m) & (reach > 0)
         if not ok.any():
             return
+        hits = ok & (ranges_m < max_m)
+        self._confirm(origins_m[hits], angles_cos_sin[hits], ranges_m[hits])
         a = origins_m[ok]
         b = a + angles_cos_sin[ok] * reach[ok, None]
         if self.live.shape[0]:
@@ -257,27 +275,55 @@ class ChangeMonitor:
     # --- removal ----------------------------------------------------------------------------------
     def _see_through(self, origins_m: np.ndarray, hits_m: np.ndarray) -> None:
         """Readings longer than the map (origins to hits, (r, 2) each): evidence against the wall pieces and
-        inserted polygons they cross."""
-        if self._wall_segments.shape[0]:
-            seg = self._wall_segments
-            hit, u = crossings(origins_m, hits_m, seg[:, 0:2], seg[:, 2:4])
-            for r, s in zip(*np.nonzero(hit)):
-                wall = int(self._segment_wall[s])
-                piece = self._piece_of(wall, int(s), float(u[r, s]))
-                self._pieces[wall][piece] += 1
+        inserted polygons they cross (not near a wall's ends, not at a grazing angle)."""
+        for _, wall, piece in self._wall_crossings(origins_m, hits_m, ends=True, grazing=True):
+            self._pieces[wall][piece] += 1
         for poly in self.inserted:
             ring = np.vstack([poly.points_m, poly.points_m[:1]])
-            hit, _ = crossings(origins_m, hits_m, ring[:-1], ring[1:])
+            hit, _, _, _ = crossings(origins_m, hits_m, ring[:-1], ring[1:])
             poly.evidence += int(hit.any(axis=1).sum())
 
-    def _piece_of(self, wall: int, segment: int, u: float) -> int:
-        """The piece index of a crossing at position u of the global segment `segment` of wall `wall`."""
-        segs = self.walls[wall].segments()
-        first = int(np.flatnonzero(self._segment_wall == wall)[0])
-        lengths = np.sqrt((segs[:, 2] - segs[:, 0]) ** 2 + (segs[:, 3] - segs[:, 1]) ** 2)
-        k = segment - first
-        along = float(lengths[:k].sum()) + u * float(lengths[k])
-        return min(int(along / self.config.piece_m), self._pieces[wall].shape[0] - 1)
+    def _confirm(self, origins_m: np.ndarray, directions: np.ndarray, ranges_m: np.ndarray) -> None:
+        """Readings that end on a mapped wall piece or an inserted polygon (within carve_margin_m) count
+        against removing it."""
+        margin = self.config.carve_margin_m
+        reach = ranges_m + margin
+        a, b = origins_m, origins_m + directions * reach[:, None]
+        near_end = lambda t: t * reach[:, None] >= (ranges_m - margin)[:, None]   # noqa: E731
+        for r, wall, piece in self._wall_crossings(a, b, ends=False, grazing=False, at_end=near_end):
+            self._seen[wall][piece] += 1
+        for poly in self.inserted:
+            ring = np.vstack([poly.points_m, poly.points_m[:1]])
+            hit, _, t, _ = crossings(a, b, ring[:-1], ring[1:])
+            poly.evidence -= int((hit & near_end(t)).any(axis=1).sum())
+
+    def _wall_crossings(self, a: np.ndarray, b: np.ndarray, ends: bool, grazing: bool, at_end=None):
+        """(ray, wall, piece) of every crossing of the rays a -> b with the mapped walls, ray order then
+        segment order; `ends` skips crossings within end_margin_m of a wall's ends, `grazing` those at a
+        sine below min_crossing_sine, `at_end(t)` keeps only the (r, s) positions t along the ray it allows."""
+        c = self.config
+        if self._wall_segments.shape[0] == 0 or a.shape[0] == 0:
+            return []
+        seg = self._wall_segments
+        hit, u, t, sine = crossings(a, b, seg[:, 0:2], seg[:, 2:4])
+        if grazing:
+            hit &= sine >= c.min_crossing_sine
+        if at_end is not None:
+            hit &= at_end(t)
+        out = []
+        for r, s in zip(*np.nonzero(hit)):
+            wall = int(self._segment_wall[s])
+            along = self._along(wall, int(s), float(u[r, s]))
+            if ends and (along < c.end_margin_m or along > self._wall_length[wall] - c.end_margin_m):
+                continue
+            out.append((int(r), wall, min(int(along / c.piece_m), self._pieces[wall].shape[0] - 1)))
+        return out
+
+    def _along(self, wall: int, segment: int, u: float) -> float:
+        """The distance along wall `wall` of position u on its global segment `segment`."""
+        k = segment - int(self._first_segment[wall])
+        lengths = self._segment_length[self._first_segment[wall]:]
+        return float(lengths[:k].sum()) + u * float(lengths[k])
 
     # --- into the map -----------------------------------------------------------------------------
     def commit(self) -> bool:
@@ -286,7 +332,7 @@ class ChangeMonitor:
         c = self.config
         changed = False
         for w, pieces in enumerate(self._pieces):
-            gone = pieces >= c.removal_evidence
+            gone = pieces - self._seen[w] >= c.removal_evidence
             if (gone & ~self._gone[w]).any():
                 self._gone[w] |= gone
                 changed = True
@@ -389,6 +435,7 @@ class ChangeMonitor:
                 "live_hits": self.live_hits, "definitive": self.definitive, "def_misses": self.def_misses,
                 "def_since": self.def_since, "next_id": self.next_id, "version": self.version,
                 "removed": list(self.removed), "pieces": list(self._pieces), "gone": list(self._gone),
+                "seen": list(self._seen),
                 "inserted": [{"id": p.id, "points_m": p.points_m, "source_m": p.source_m, "evidence": p.evidence}
                              for p in self.inserted]}
 
@@ -404,6 +451,7 @@ class ChangeMonitor:
         self.removed = list(state["removed"])
         self._pieces = [np.asarray(p, dtype=np.int64) for p in state["pieces"]]
         self._gone = [np.asarray(g, dtype=bool) for g in state["gone"]]
+        self._seen = [np.asarray(g, dtype=np.int64) for g in state["seen"]]
         self.inserted = [Inserted(p["id"], np.asarray(p["points_m"], dtype=np.float64).reshape(-1, 2),
                                   np.asarray(p["source_m"], dtype=np.float64).reshape(-1, 2), int(p["evidence"]))
                          for p in state["inserted"]]

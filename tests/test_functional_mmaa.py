@@ -26,7 +26,7 @@ def cast(xy, angles, polygons, walls=()):
     best = np.full(angles.size, MAX_M)
     chains = [np.vstack([p, p[:1]]) for p in polygons] + [np.asarray(w, dtype=float) for w in walls]
     for chain in chains:
-        hit, u = crossings(origins, ends, chain[:-1], chain[1:])
+        hit, u, _, _ = crossings(origins, ends, chain[:-1], chain[1:])
         for r, s in zip(*np.nonzero(hit)):
             p = chain[s] + u[r, s] * (chain[s + 1] - chain[s])
             best[r] = min(best[r], float(np.hypot(*(p - origins[r]))))
@@ -43,7 +43,7 @@ def feed(monitor, xy, heading, world, mapped=(), rng=None, walls=()):
     points = origins + directions * real[:, None]
     monitor.observe(points[disagree], (real > expected)[disagree], origins[disagree],
                     np.full(disagree.sum(), MAX_M), real[disagree])
-    monitor.carve(origins, directions, real)
+    monitor.carve(origins, directions, real, np.full(real.size, MAX_M))
 
 
 def test_a_static_box_seen_all_round_becomes_a_polygon_within_3_cm_of_its_outline():
