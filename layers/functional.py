@@ -212,10 +212,10 @@ class Functional(Participant):
             self.dropped += 1
             return None
         k = sensors.shape[0]
-        if (readings.shape[0] != k or points.shape[0] != k or longer.shape[0] != k or longer.dtype != bool
-                or not np.issubdtype(sensors.dtype, np.integer) and k
-                or k and (sensors.min() < 0 or sensors.max() >= self.layout.n_sensors)
-                or not np.all(np.isfinite(points)) or not np.all(np.isfinite(readings))):
+        shapes_ok = readings.shape[0] == k and points.shape[0] == k and longer.shape[0] == k
+        types_ok = longer.dtype == bool and (k == 0 or np.issubdtype(sensors.dtype, np.integer))
+        if not (shapes_ok and types_ok) or (k and (sensors.min() < 0 or sensors.max() >= self.layout.n_sensors)) \
+                or not (np.all(np.isfinite(points)) and np.all(np.isfinite(readings))):
             self.dropped += 1
             return None
         return sensors.astype(np.int64), readings, points, longer

@@ -2,11 +2,9 @@
 MCL's filtered readings, replayed tick by tick into the functional role. An unmapped box enters the map
 near its outline; a wall missing from the world is cut out of the map where the robot saw through it; a
 person walking by leaves nothing."""
-import math
 import sys
 from pathlib import Path
 
-import numpy as np
 from shapely.geometry import LineString, Point, Polygon
 
 from bus.inproc import run_scenario
