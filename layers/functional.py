@@ -393,6 +393,6 @@ class Functional(Participant):
         self.region = None if state["region"] is None else dict(state["region"])
         self.dropped = int(state["dropped"])
         self.unlocalized_ticks = int(state["unlocalized_ticks"])
-        self.mida.waypoints_m = np.asarray(state["waypoints"], dtype=np.float64).reshape(-1, 2)
+        self.mida.waypoints_m = np.array(state["waypoints"], dtype=np.float64).reshape(-1, 2)
         self.mida.index, self.mida.request_id = int(state["waypoint_index"]), int(state["plan_request_id"])
         self.mmaa.restore(state["mmaa"])

@@ -441,18 +441,18 @@ class ChangeMonitor:
 
     def restore(self, state: dict[str, Any]) -> None:
         self.readings = int(state["readings"])
-        self.live = np.asarray(state["live"], dtype=np.float64).reshape(-1, 2)
-        self.live_life = np.asarray(state["live_life"], dtype=np.int64)
-        self.live_hits = np.asarray(state["live_hits"], dtype=np.int64)
-        self.definitive = np.asarray(state["definitive"], dtype=np.float64).reshape(-1, 2)
-        self.def_misses = np.asarray(state["def_misses"], dtype=np.int64)
-        self.def_since = np.asarray(state["def_since"], dtype=np.int64)
+        self.live = np.array(state["live"], dtype=np.float64).reshape(-1, 2)
+        self.live_life = np.array(state["live_life"], dtype=np.int64)
+        self.live_hits = np.array(state["live_hits"], dtype=np.int64)
+        self.definitive = np.array(state["definitive"], dtype=np.float64).reshape(-1, 2)
+        self.def_misses = np.array(state["def_misses"], dtype=np.int64)
+        self.def_since = np.array(state["def_since"], dtype=np.int64)
         self.next_id, self.version = int(state["next_id"]), int(state["version"])
         self.removed = list(state["removed"])
-        self._pieces = [np.asarray(p, dtype=np.int64) for p in state["pieces"]]
-        self._gone = [np.asarray(g, dtype=bool) for g in state["gone"]]
-        self._seen = [np.asarray(g, dtype=np.int64) for g in state["seen"]]
-        self.inserted = [Inserted(p["id"], np.asarray(p["points_m"], dtype=np.float64).reshape(-1, 2),
-                                  np.asarray(p["source_m"], dtype=np.float64).reshape(-1, 2), int(p["evidence"]))
+        self._pieces = [np.array(p, dtype=np.int64) for p in state["pieces"]]
+        self._gone = [np.array(g, dtype=bool) for g in state["gone"]]
+        self._seen = [np.array(g, dtype=np.int64) for g in state["seen"]]
+        self.inserted = [Inserted(p["id"], np.array(p["points_m"], dtype=np.float64).reshape(-1, 2),
+                                  np.array(p["source_m"], dtype=np.float64).reshape(-1, 2), int(p["evidence"]))
                          for p in state["inserted"]]
         self.ops = self._ops()

@@ -207,3 +207,34 @@ def test_in_process_twice_and_over_zenoh_give_one_fingerprint(tmp_path):
     assert first.fingerprint == second.fingerprint and first.dropped == 0
     over_zenoh = run_zenoh(scenario, tmp_path / "z", "det-functional", record=False)
     assert over_zenoh.fingerprint == first.fingerprint
+
+
+def test_an_operator_goal_is_pursued_after_the_list(tmp_path):
+    driver = Driver(load_scenario(write(tmp_path, "goals = [[1.15, 0.70]]")))
+    driver.step()
+    driver.step(localizer__estimate=estimate())
+    out = driver.step(deliberative__plan={"request_id": 1, "status": "ok", "waypoints_m": np.array([[1.15, 0.70]])})
+    assert out["state"]["reason"] == "goal_reached" and out["state"]["goal_index"] == -1
+    out = driver.step(director__events=[{"action": "set_door", "name": "door1", "state": "open"},
+                                        {"action": "goal", "goal_m": [0.46, 1.97]}])
+    assert out["state"]["state"] == "following_plan" and out["plan_request"]["goal_m"].tolist() == [0.46, 1.97]
+    assert out["state"]["goal_index"] == 1 and out["dropped"] == 0
+
+
+def test_a_checkpoint_resumes_with_the_same_outputs(tmp_path):
+    from bus.codec import decode_value, encode_value
+    scenario = load_scenario(write(tmp_path, "goals = [[1.15, 1.2]]"))
+    driver = Driver(scenario)
+    driver.step()
+    driver.step(localizer__estimate=estimate(), world__ranges={"ranges_m": np.full(16, 0.5)})
+    filtered = {"sensors": np.array([0, 1]), "readings_m": np.array([0.2, 0.21]),
+                "points": np.array([[1.15, 0.9], [1.1, 0.88]]), "longer": np.array([False, False])}
+    driver.step(deliberative__plan={"request_id": 1, "status": "ok", "waypoints_m": np.array([[1.15, 1.2]])},
+                localizer__filtered=filtered)
+    twin = Driver(scenario)
+    twin.role.restore(decode_value(encode_value(driver.role.state())))
+    twin.tick, twin.entries = driver.tick, dict(driver.entries)
+    moved = dict(localizer__estimate=estimate(y=0.75), localizer__filtered=filtered,
+                 world__ranges={"ranges_m": np.full(16, 0.4)})
+    for _ in range(3):
+        assert encode_value(twin.step(**moved)) == encode_value(driver.step(**moved))
