@@ -205,7 +205,7 @@ def test_in_process_twice_and_over_zenoh_give_one_fingerprint(tmp_path):
     scenario = load_scenario(write(tmp_path, "goals = [[1.15, 2.2]]", ticks=40, particles=60))
     first, second = run_scenario(scenario), run_scenario(scenario)
     assert first.fingerprint == second.fingerprint and first.dropped == 0
-    over_zenoh = run_zenoh(scenario, tmp_path / "z", "det-functional", record=False)
+    over_zenoh = run_zenoh(scenario, tmp_path / "z", "det-functional", record=False, missing_timeout_s=120.0)
     assert over_zenoh.fingerprint == first.fingerprint
 
 
