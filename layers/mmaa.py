@@ -15,15 +15,15 @@ Moving obstacles stay out: besides the short life in LP, every reading of every 
 estimated pose) carves free space along its axis up to the reading; an LD point carved `carve_misses`
 times (a mover that walked away) is dropped, and only LD points that have survived
 `confirm_readings` readings count. A polygon already in the map that later readings see through
-(`filtered.longer`) `removal_evidence` times is taken out again.
+(`filtered.longer`) `removal_evidence` times more often than they end on it is taken out again.
 
 Removal: a filtered reading longer than the map predicts crosses the mapped walls between the sensor
 and its hit. Each crossing (not within `end_margin_m` of a wall's ends, where door jambs and the
 estimate's error make it ambiguous, nor at a grazing angle below `min_crossing_sine`) adds evidence
 to the `piece_m` long piece of the wall it crosses, and every reading that ends on a piece counts
-against it; a piece whose evidence exceeds its confirmations by `removal_evidence` is gone, and the wall is cut back to its remaining runs
-(`remove` of the wall's id, `add` of `<id>~<j>` per run: open chains, or boxes `wall_thickness_m`
-thick when that is given).
+against it; a piece whose evidence exceeds its confirmations by `removal_evidence` is gone, and the
+wall is cut back to its remaining runs (`remove` of the wall's id, `add` of `<id>~<j>` per run: open
+chains, or boxes `wall_thickness_m` thick when that is given).
 
 All geometry is + - * / and sqrt on float64, except the outlines (GEOS, double precision, no
 run-time dispatch).
