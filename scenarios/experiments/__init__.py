@@ -258,6 +258,10 @@ def _indexed_run(item: tuple[int, dict]) -> tuple[int, dict]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0].startswith("navigate-"):          # the five-role stack's experiments (§7.2)
+        from scenarios.experiments import navigation
+        return navigation.main(argv)
     parser = argparse.ArgumentParser(prog="simrob experiment", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("name", choices=sorted(EXPERIMENTS))

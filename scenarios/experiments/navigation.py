@@ -160,7 +160,8 @@ def report(results: list[dict]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="navigation", description=__doc__)
+    parser = argparse.ArgumentParser(prog="simrob experiment", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("name", choices=("navigate-static", "navigate-unmapped", "navigate-moving"))
     parser.add_argument("--seeds", type=int, default=1)
     parser.add_argument("--jobs", type=int, default=1)
