@@ -14,7 +14,8 @@ speed_mps}` (vectors in the map frame, rotated by the estimated heading; unit or
 (the number of malformed entries ignored so far). Before `functional/state` is written, while it is
 malformed, without valid readings, or with `goto`/`reverse` enabled but no estimate or target, the
 robot stops. Random numbers: Wander's two uniforms (heading, duration) at each renewal, nothing else.
-Params of `[roles.vital]`: docs/scenario-format.md.
+Params of `[roles.vital]`: docs/scenario-format.md; the scripted driver's own (`path`, `script`, ...)
+may stand beside them and are left to it.
 """
 from __future__ import annotations
 
@@ -23,12 +24,11 @@ from typing import Any
 
 import numpy as np
 
-from bus import detmath
 from bus.errors import ScenarioError
 from bus.keys import GROUND_TRUTH_KEYS, split_key
 from bus.participant import Context, Participant
 from layers.arbiter import BEHAVIOURS, Arbiter, ArbiterParams, Decision, Target
-from layers.behaviours import Reverse, ReverseParams, SensorRing, Wander, WanderParams
+from layers.behaviours import Pose, Reverse, ReverseParams, SensorRing, Wander, WanderParams
 from scenarios.robot import Fields, RobotConfig, robot_config
 
 KEY_DEFAULTS = {"ranges_key": "world/ranges", "estimate_key": "localizer/estimate",
@@ -39,6 +39,9 @@ _NUMBERS = ("cruise_speed_mps", "min_speed_frac", "slow_down_m", "stop_m", "infl
             "backoff_m")
 _ANGLES = ("front_sector", "avoid_sector", "wander_turn", "reverse_ahead")
 _PARAMS = set(_NUMBERS) | set(KEY_DEFAULTS) | {f"{a}_{u}" for a in _ANGLES for u in ("deg", "rad")}
+#: The scripted driver's fields (layers.scripted), the role's other implementation: a table written for it
+#: is valid here too (and ignored), so a run can be hot-swapped from the scripted tour to the behaviours.
+SCRIPTED_DRIVER_PARAMS = frozenset({"script", "path", "speed_mps", "cyclic"})
 
 
 def _finite(value: Any) -> bool:
@@ -50,7 +53,7 @@ def parse_params(file: str, params: Any, robot: RobotConfig, dt_s: float):
 
     Defaults scale with the robot: L = length_m; cruise min(max_speed, L per second), slow_down 2 L,
     stop L / 4, influence 2.5 L, arrive L / 2. Raises ScenarioError."""
-    t = Fields(file, "roles.vital", params, _PARAMS)
+    t = Fields(file, "roles.vital", params, _PARAMS | SCRIPTED_DRIVER_PARAMS)
     length = robot.length_m
     cruise = t.number("cruise_speed_mps", min(robot.max_speed_mps, length * 1.0), positive=True)
     if cruise > robot.max_speed_mps:
@@ -100,7 +103,7 @@ def parse_params(file: str, params: Any, robot: RobotConfig, dt_s: float):
     for name, default in KEY_DEFAULTS.items():
         key = params.get(name, default)
         try:
-            split_key(key) if isinstance(key, str) else split_key("")
+            split_key(key if isinstance(key, str) else "")
         except ValueError:
             raise ScenarioError(file, t.field(name), f"{key!r} is not a blackboard key 'role/entry'",
                                 f"write {name} = \"{default}\"") from None
@@ -140,10 +143,10 @@ def _target_of(value: Any) -> Target | None:
     return Target(float(where[0]), float(where[1]), bool(value.get("final", False)))
 
 
-def _pose_of(value: Any) -> tuple[float, float, float]:
+def _pose_of(value: Any) -> Pose:
     if not isinstance(value, dict) or not all(_finite(value.get(k)) for k in ("x_m", "y_m", "theta_rad")):
         raise Malformed("x_m, y_m, theta_rad expected")
-    return (float(value["x_m"]), float(value["y_m"]), float(value["theta_rad"]))
+    return Pose.of(float(value["x_m"]), float(value["y_m"]), float(value["theta_rad"]))
 
 
 def _ranges_of(value: Any, n_sensors: int) -> np.ndarray:
@@ -214,11 +217,10 @@ class Vital(Participant):
                 "dropped": self.dropped}
 
     @staticmethod
-    def _view(decision: Decision, pose) -> dict[str, Any]:
-        """The decision for viewers and tests, its vectors rotated into the map frame."""
-        theta = 0.0 if pose is None else pose[2]
-        c, s = float(detmath.cos(theta)), float(detmath.sin(theta))
-        to_map = lambda v: [c * v[0] - s * v[1], s * v[0] + c * v[1]]  # noqa: E731
+    def _view(decision: Decision, pose: Pose | None) -> dict[str, Any]:
+        """The decision for viewers and tests, its vectors rotated into the map frame (robot frame when
+        there is no estimate)."""
+        to_map = (lambda v: list(v)) if pose is None else (lambda v: list(pose.to_map(v)))  # noqa: E731
         return {"active": list(decision.active),
                 "vectors": {name: to_map(v) for name, v in sorted(decision.vectors.items())},
                 "fused": to_map(decision.fused), "speed_mps": decision.speed_mps}
