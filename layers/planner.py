@@ -17,7 +17,7 @@ from maps.topology import RegionGraph
 from scenarios.robot import Fields
 
 STRAIGHT_COST, DIAGONAL_COST = 5, 7
-SIMPLIFY = ("corners", "cells")
+SIMPLIFY = ("corners", "cells", "visible")
 STATUSES = ("ok", "unreachable", "goal_occupied", "outside_map")
 _UNREACHED = np.iinfo(np.intc).max
 
@@ -26,7 +26,8 @@ _UNREACHED = np.iinfo(np.intc).max
 class PlannerConfig:
     """cell_m: matrix cell; inflation_m: a cell whose centre is within this distance of a wall or object is
     occupied; preplan: restrict A* to the Dijkstra region route; simplify: 'corners' keeps the cells where
-    the path turns (and both ends), 'cells' every cell; wall_thickness_m: walls drawn as centre lines get
+    the path turns (and both ends), 'cells' every cell, 'visible' only the corners from which the next
+    kept one is not in a straight line of free cells (fewer, longer legs); wall_thickness_m: walls drawn as centre lines get
     this thickness before the grid is made (0 = as drawn)."""
 
     cell_m: float = 0.02
@@ -64,21 +65,32 @@ class Search:
     expanded: int
 
 
-def astar(blocked: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> Search:
+def astar(blocked: np.ndarray, start: tuple[int, int], goal: tuple[int, int], heuristic: bool = True) -> Search:
     """8-connected A* over the free cells of `blocked` (nx, ny) bool with libtcod's integer Pathfinder:
     steps cost 5 straight, 7 diagonal, heuristic the octile distance with the same weights (exact on an
-    empty grid, never above the true cost, so the path is a shortest one). The start cell is the root even
-    when blocked. Integer arithmetic and one binary heap: the same cells on every CPU and every run."""
-    cost = np.logical_not(blocked).astype(np.int8)
-    graph = tcod.path.SimpleGraph(cost=cost, cardinal=STRAIGHT_COST, diagonal=DIAGONAL_COST)
+    empty grid, never above the true cost, so the path is a shortest one; heuristic=False: none, i.e.
+    Dijkstra). The start cell is the root even when blocked. The search runs on the bounding box of the
+    free cells, start and goal (the pre-plan's region route is usually far smaller than the map).
+    Integer arithmetic and one binary heap: the same cells on every CPU and every run."""
+    free = np.logical_not(blocked)
+    rows, cols = np.flatnonzero(free.any(axis=1)), np.flatnonzero(free.any(axis=0))
+    if rows.size == 0:
+        return Search(None, 0, 0)
+    x0, x1 = min(rows[0], start[0], goal[0]), max(rows[-1], start[0], goal[0]) + 1
+    y0, y1 = min(cols[0], start[1], goal[1]), max(cols[-1], start[1], goal[1]) + 1
+    graph = tcod.path.SimpleGraph(cost=free[x0:x1, y0:y1].astype(np.int8), cardinal=STRAIGHT_COST,
+                                  diagonal=DIAGONAL_COST)
+    if not heuristic:
+        graph.set_heuristic(cardinal=0, diagonal=0)
     finder = tcod.path.Pathfinder(graph)
-    finder.add_root(start)
-    path = finder.path_to(goal)
+    finder.add_root((start[0] - x0, start[1] - y0))
+    local_goal = (goal[0] - x0, goal[1] - y0)
+    path = finder.path_to(local_goal)
     distance = finder.distance
     expanded = int(np.count_nonzero(distance != _UNREACHED))
-    if distance[goal] == _UNREACHED:
+    if distance[local_goal] == _UNREACHED:
         return Search(None, 0, expanded)
-    return Search(np.asarray(path, dtype=np.int64), int(distance[goal]), expanded)
+    return Search(np.asarray(path, dtype=np.int64) + np.array([x0, y0]), int(distance[local_goal]), expanded)
 
 
 def simplify_cells(cells: np.ndarray, how: str) -> np.ndarray:
@@ -89,6 +101,30 @@ def simplify_cells(cells: np.ndarray, how: str) -> np.ndarray:
     steps = np.diff(cells, axis=0)
     turns = np.flatnonzero(np.any(steps[1:] != steps[:-1], axis=1)) + 1
     return cells[np.concatenate([[0], turns, [cells.shape[0] - 1]])]
+
+
+def _free_line(a: np.ndarray, b: np.ndarray, blocked: np.ndarray) -> bool:
+    """The straight line between the centres of cells a and b crosses only free cells, sampled every
+    quarter cell (both ends included)."""
+    n = int(np.max(np.abs(b - a))) * 4 + 2
+    t = np.arange(n, dtype=np.float64) / (n - 1)
+    ix = np.floor(a[0] + 0.5 + t * float(b[0] - a[0])).astype(np.int64)
+    iy = np.floor(a[1] + 0.5 + t * float(b[1] - a[1])).astype(np.int64)
+    return not blocked[ix, iy].any()
+
+
+def visible_cells(cells: np.ndarray, blocked: np.ndarray) -> np.ndarray:
+    """(k, 2) path cells -> its corners, dropping each corner that the line from the last kept one to the
+    next corner passes in free cells (greedy, from the start)."""
+    corners = simplify_cells(cells, "corners")
+    kept, i = [0], 0
+    while i < corners.shape[0] - 1:
+        j = i + 1
+        while j + 1 < corners.shape[0] and _free_line(corners[i], corners[j + 1], blocked):
+            j += 1
+        kept.append(j)
+        i = j
+    return corners[kept]
 
 
 def polyline_length_m(points_m: np.ndarray) -> float:
@@ -126,18 +162,20 @@ class Planner:
     plan(start_m, goal_m, door_states) follows the thesis (§6.2.6): the Dijkstra route from the start's
     region to the goal's (a region of a point: the first region in file order holding its cell's
     centre); every cell of a region off the route is occupied (also where it overlaps a region of the
-    route, as a door's outline overlaps the rooms it joins); A*; when that finds
-    nothing, A* again over the whole matrix (`fallback`). Cells of closed doors are occupied in both.
+    route, as a door's outline overlaps the rooms it joins), except the regions holding the start's and
+    the goal's cells; A*; when that finds nothing (or a point lies in no region, or no route exists),
+    A* again over the whole matrix (`fallback`). Cells of closed doors are occupied in both.
     A start inside the inflation band (the robot stands near a wall) starts from the nearest free cell
     within the inflation distance, nearest by cell distance then by (ix, iy).
     """
 
     def __init__(self, grid: OccupancyGrid, config: PlannerConfig, raster: RegionRaster | None = None,
-                 graph: RegionGraph | None = None):
+                 graph: RegionGraph | None = None, heuristic: bool = True):
         self.grid, self.config, self.raster, self.graph = grid, config, raster, graph
+        self.heuristic = heuristic          # False: Dijkstra instead of A* (for comparisons)
 
     def with_grid(self, grid: OccupancyGrid) -> "Planner":
-        return Planner(grid, self.config, self.raster, self.graph)
+        return Planner(grid, self.config, self.raster, self.graph, self.heuristic)
 
     def _start_cell(self, cell: tuple[int, int], blocked: np.ndarray) -> tuple[int, int] | None:
         if not blocked[cell]:
@@ -177,17 +215,24 @@ class Planner:
             if here and there:
                 route = self.graph.route(here[0], there[0], self.graph.blocked(states)) or ()
             if route:
-                off_route = self.raster.mask([i for i in self.raster.ids if i not in route])
-                search = astar(blocked | off_route, first, goal)
+                kept = set(route) | set(here) | set(there)
+                off_route = self.raster.mask([i for i in self.raster.ids if i not in kept])
+                within = blocked | off_route
+                search = astar(within, first, goal, self.heuristic)
                 if search.cells is not None:
-                    return self._done(search, route, search.expanded, preplanned=True, fallback=False)
+                    return self._done(search, within, route, search.expanded, preplanned=True, fallback=False)
                 expanded = search.expanded
         tried = self.config.preplan and topological
-        search = astar(blocked, first, goal)
+        search = astar(blocked, first, goal, self.heuristic)
         if search.cells is None:
             return _failed("unreachable", route, expanded + search.expanded, preplanned=False, fallback=tried)
-        return self._done(search, route, expanded + search.expanded, preplanned=False, fallback=tried)
+        return self._done(search, blocked, route, expanded + search.expanded, preplanned=False, fallback=tried)
 
-    def _done(self, search: Search, route, expanded: int, preplanned: bool, fallback: bool) -> Plan:
-        points = self.grid.centre_of(simplify_cells(search.cells, self.config.simplify))
+    def _done(self, search: Search, blocked: np.ndarray, route, expanded: int, preplanned: bool,
+              fallback: bool) -> Plan:
+        if self.config.simplify == "visible":
+            kept = visible_cells(search.cells, blocked)
+        else:
+            kept = simplify_cells(search.cells, self.config.simplify)
+        points = self.grid.centre_of(kept)
         return Plan("ok", points, polyline_length_m(points), tuple(route), expanded, preplanned, fallback)

@@ -2,7 +2,8 @@
 
 `simrob experiment NAME [--seeds N] [--jobs N] [--json] [--impl thesis|amcl] [--ticks N] [--png PATH]`
 with NAME one of localize-global, localize-local-pipca, relocalize, localize-dynamic, figure-7-4 (which
-also saves the series as PATH with the suffix .rrd for Rerun).
+also saves the series as PATH with the suffix .rrd for Rerun); plan-static and topology-gain are the
+planning experiments (scenarios.experiments.planning, their own options).
 """
 from __future__ import annotations
 
@@ -262,9 +263,12 @@ def main(argv: list[str] | None = None) -> int:
     if argv and argv[0].startswith("navigate-"):          # the five-role stack's experiments (§7.2)
         from scenarios.experiments import navigation
         return navigation.main(argv)
+    from scenarios.experiments import planning
+    if argv and argv[0] in planning.EXPERIMENTS:
+        return planning.main(list(argv))
     parser = argparse.ArgumentParser(prog="simrob experiment", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("name", choices=sorted(EXPERIMENTS))
+    parser.add_argument("name", choices=sorted([*EXPERIMENTS, *planning.EXPERIMENTS]))
     parser.add_argument("--seeds", type=int, default=10, help="runs per set (seeds 1..N; poses for relocalize)")
     parser.add_argument("--jobs", type=int, default=1, help="parallel processes")
     parser.add_argument("--json", action="store_true", help="print every run's metrics as JSON")
