@@ -18,6 +18,7 @@ import math
 import multiprocessing
 import sys
 import tempfile
+import tomllib
 from pathlib import Path
 
 from bus.inproc import run_scenario
@@ -25,10 +26,8 @@ from scenarios.loader import load_scenario
 
 NAV = Path(__file__).resolve().parents[1] / "trinity_nav" / "scenario.toml"
 
-#: Ten goals over Trinity (the thesis marks its ten on Fig. 7.8 without coordinates): two per room, the
-#: north end of the central corridor and the east corridor.
-GOALS = [(0.46, 1.97), (0.20, 2.30), (1.93, 2.10), (2.30, 1.95), (2.16, 0.63), (2.20, 1.05), (0.46, 0.50),
-         (0.20, 0.25), (1.15, 2.20), (1.60, 0.40)]
+#: The ten goals of Tab. 7.8 / Fig. 7.8 as the [planning] table of scenarios/trinity gives them.
+GOALS = [tuple(g) for g in tomllib.loads((NAV.parents[1] / "trinity" / "scenario.toml").read_text())["planning"]["goals"]]
 #: Tab. 7.8: path length (cm) per simulation; every goal reached.
 THESIS_LENGTH_CM = [265.54, 180.43, 196.83, 255.60, 150.77, 197.25, 114.12, 88.91, 125.25, 168.23]
 
