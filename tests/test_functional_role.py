@@ -238,3 +238,53 @@ def test_a_checkpoint_resumes_with_the_same_outputs(tmp_path):
                  world__ranges={"ranges_m": np.full(16, 0.4)})
     for _ in range(3):
         assert encode_value(twin.step(**moved)) == encode_value(driver.step(**moved))
+
+
+def following(tmp_path, params=""):
+    """A Driver whose automaton follows a plan from (1.15, 0.68) north to (1.15, 1.2)."""
+    driver = Driver(load_scenario(write(tmp_path, "goals = [[1.15, 1.2]]\n" + params)))
+    driver.step()
+    driver.step(localizer__estimate=estimate())
+    out = driver.step(deliberative__plan={"request_id": 1, "status": "ok",
+                                          "waypoints_m": np.array([[1.15, 0.68], [1.15, 1.2]])})
+    assert out["state"]["behaviours"] == ["goto", "avoid"]
+    return driver
+
+
+def test_no_progress_for_too_long_asks_for_a_new_plan(tmp_path):
+    driver = following(tmp_path, "no_progress_s = 1.0")
+    requests = [driver.step(localizer__estimate=estimate()).get("plan_request") for _ in range(25)]
+    asked = [r for r in requests if r is not None]
+    assert len(asked) == 1 and asked[0]["reason"] == "blocked" and asked[0]["request_id"] == 2
+    assert requests.index(asked[0]) >= 18                     # 1 s of 0.05 s ticks, not before
+
+
+def test_an_imminent_collision_held_asks_for_a_new_plan_a_passing_one_does_not(tmp_path):
+    driver = following(tmp_path, "collision_s = 0.5")
+    close = np.full(16, 0.5)
+    close[0] = 0.02                                           # the front sensor
+    moving = [estimate(y=0.68 + 0.005 * k) for k in range(40)]
+    outs = [driver.step(localizer__estimate=moving[k], world__ranges={"ranges_m": close if k % 5 else np.full(16, 0.5)})
+            for k in range(8)]
+    assert not any("plan_request" in o for o in outs)          # interrupted: never 10 ticks in a row
+    outs = [driver.step(localizer__estimate=moving[8 + k], world__ranges={"ranges_m": close}) for k in range(12)]
+    asked = [o["plan_request"] for o in outs if "plan_request" in o]
+    assert [a["reason"] for a in asked] == ["blocked"]
+
+
+def test_a_static_obstacle_on_the_path_enters_the_map_and_asks_for_a_new_plan(tmp_path):
+    driver = following(tmp_path)
+    wall = np.column_stack([np.linspace(1.10, 1.20, 6), np.full(6, 0.95)])       # across the path, 27 cm ahead
+    filtered = {"sensors": np.zeros(6, dtype=np.int64), "readings_m": np.full(6, 0.27), "points": wall,
+                "longer": np.zeros(6, dtype=bool)}
+    ranges = np.full(16, 0.5)
+    ranges[0] = 0.21                                          # the front sensor ends on the obstacle
+    outs = [driver.step(localizer__estimate=estimate(), localizer__filtered=filtered, world__ranges={"ranges_m": ranges})
+            for _ in range(60)]
+    changed = [o for o in outs if "plan_request" in o]
+    assert changed and changed[0]["plan_request"]["reason"] == "map_changed"
+    update = changed[0]["map_updates"]
+    assert update["version"] == 1 and update["ops"][0]["op"] == "add"
+    polygon = update["ops"][0]["points_m"]
+    assert polygon[:, 1].min() > 0.95 - 0.03 and polygon[:, 1].max() < 0.95 + 0.03
+    assert changed[0]["state"]["behaviours"] == ["stop"]      # waits for the new plan
