@@ -133,10 +133,11 @@ def report_tour(results: list[dict]) -> list[str]:
     lines = []
     for r in results:
         error = "-" if r["mean_error_m"] is None else f"{100 * r['mean_error_m']:.2f}"
+        thesis = " (thesis §7.2.2: 2.16 cm)" if r["world"] == "trinity_furniture" else ""
         lines.append(f"{r['world']} seed {r['seed']}: goals reached {r['goals_reached']} of 5 (thesis: all), "
                      f"collisions {r['collisions']}, plan requests {r['plan_requests']}, map edits "
                      f"{r['map_versions']} ({r['polygons_inserted']} polygons in, {r['removed']} removed), "
-                     f"mean real error {error} cm (thesis §7.2.2: 2.16 cm)")
+                     f"mean real error {error} cm{thesis}")
     return lines
 
 
