@@ -80,7 +80,10 @@ def cmd_run(args) -> int:
         metrics = localization_metrics(run_dir)
         if metrics is not None:
             report["localization"] = vars(metrics)
-        from scenarios.metrics import plan_report
+        from scenarios.metrics import navigation_metrics, plan_report
+        navigation = navigation_metrics(run_dir)
+        if navigation is not None:
+            report["navigation"] = vars(navigation)
         plans = plan_report(run_dir, scenario)
         if plans is not None:
             report["plans"] = plans
@@ -103,6 +106,13 @@ def cmd_run(args) -> int:
                      if m["mean_error_after_localized_m"] is not None else "")
             print(f"  localizer    {when}{after}, final error {100 * m['final_error_m']:.1f} cm, "
                   f"collisions {m['collisions']}")
+        if "navigation" in report:
+            n = report["navigation"]
+            goals = ", ".join(f"tick {t} ({100 * d:.1f} cm off)" for t, d in n["goals_reached"]) or "none"
+            requests = ", ".join(f"{k} {v}" for k, v in n["plan_requests"].items()) or "none"
+            print(f"  navigation   goals reached {len(n['goals_reached'])}: {goals}; collisions {n['collisions']}")
+            print(f"               plan requests {sum(n['plan_requests'].values())} ({requests}); "
+                  f"map changes {n['map_changes']}; last state {n['final_state']} ({n['final_reason']})")
         for p in report.get("plans", []):
             print(f"  plan {p['request_id']:<7} tick {p['tick']}: {p['status']}, {p['length_m']:.2f} m, "
                   f"{p['waypoints']} waypoints, {p['expanded_cells']} cells" + (", fallback" if p["fallback"] else "")

@@ -49,6 +49,55 @@ def localization_metrics(run_dir: str | Path) -> LocalizationMetrics | None:
                                max(after) if after else None, collisions)
 
 
+@dataclass(frozen=True)
+class NavigationMetrics:
+    """What the control stack did, from a recording: goals reached (tick and the true distance to the goal in
+    metres), plan requests by reason, map changes (edits the functional layer made), collisions, last state."""
+
+    goals_reached: tuple[tuple[int, float], ...]
+    plan_requests: dict[str, int]
+    map_changes: int
+    collisions: int
+    final_state: str
+    final_reason: str
+
+
+def navigation_metrics(run_dir: str | Path) -> NavigationMetrics | None:
+    """The functional layer's record of a run (None when the run has no `functional/state`)."""
+    from recorder.reader import RunReader
+
+    truth: tuple[float, float] | None = None
+    reached: list[tuple[int, float]] = []
+    requests: dict[str, int] = {}
+    map_changes = collisions = 0
+    state = None
+    for record in RunReader(run_dir, quiet=True).ticks():
+        writes = dict(record.writes)
+        if "world/collisions" in writes:
+            collisions = int(reader_value(writes["world/collisions"])["count"])
+        if "functional/plan_request" in writes:
+            reason = str(reader_value(writes["functional/plan_request"])["reason"])
+            requests[reason] = requests.get(reason, 0) + 1
+        if "functional/map_updates" in writes:
+            map_changes = len(reader_value(writes["functional/map_updates"])["ops"])
+        if "functional/state" in writes:
+            new = reader_value(writes["functional/state"])
+            entered = state is None or (new["state"], new["reason"], new["since_tick"]) != \
+                (state["state"], state["reason"], state["since_tick"])
+            if entered and new["reason"] == "goal_reached" and truth is not None and state is not None \
+                    and state["goal_m"] is not None:
+                goal = state["goal_m"]
+                reached.append((record.tick, math.hypot(truth[0] - goal[0], truth[1] - goal[1])))
+            state = new
+        if "world/truth" in writes:   # after the state: the state at tick k saw the world of tick k-1
+            pose = reader_value(writes["world/truth"])["pose"]
+            truth = (float(pose[0]), float(pose[1]))
+    if state is None:
+        return None
+    return NavigationMetrics(tuple(reached), dict(sorted(requests.items())), map_changes, collisions,
+                             str(state["state"]), str(state["reason"]))
+
+
 def reader_value(payload: bytes):
     from bus.codec import Envelope
     return Envelope.decode(payload).v

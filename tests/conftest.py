@@ -38,6 +38,20 @@ def mcap_messages(path: Path) -> list[tuple[str, int, bytes]]:
                 for _schema, channel, message in make_reader(handle).iter_messages(log_time_order=False)]
 
 
+def tour_folder(dest: Path) -> Path:
+    """A copy of the Trinity arena's files with the scripted tour's scenario (trinity_tour) beside them, its
+    paths made local, for tests that edit the scenario; returns the scenario file."""
+    arena = REPO / "scenarios" / "trinity"
+    dest.mkdir(parents=True, exist_ok=True)
+    for item in arena.iterdir():
+        if item.name != "scenario.toml":
+            (dest / item.name).write_bytes(item.read_bytes())
+    tour = (REPO / "scenarios" / "trinity_tour" / "scenario.toml").read_text()
+    path = dest / "scenario.toml"
+    path.write_text(tour.replace('"../trinity/', '"'))
+    return path
+
+
 def last_json(stdout: str) -> dict:
     """The JSON object on the last line of a command's output."""
     return json.loads(stdout.strip().splitlines()[-1])

@@ -34,12 +34,12 @@ def test_never_localized():
 
 
 def test_job_adds_a_checked_localizer_role():
-    sc = build({"scenario": "trinity", "seed": 3, "ticks": 20, "impl": "amcl", "params": {"particles": 100}})
+    sc = build({"scenario": "trinity_tour", "seed": 3, "ticks": 20, "impl": "amcl", "params": {"particles": 100}})
     spec = sc.role("localizer")
     assert spec.impl == "localizer.participant:AmclLocalizer" and sc.seed == 3 and sc.ticks == 20
     assert spec.params["wall_thickness_m"] == 0.02
     with pytest.raises(ScenarioError, match="particles"):
-        build({"scenario": "trinity", "seed": 1, "impl": "thesis", "params": {"particles": -1}})
+        build({"scenario": "trinity_tour", "seed": 1, "impl": "thesis", "params": {"particles": -1}})
 
 
 def test_thesis_tables_are_complete():
@@ -60,6 +60,6 @@ def test_short_figure_run_writes_a_png(tmp_path, capsys):
 
 
 def test_job_events_bring_the_director():
-    sc = build({"scenario": "trinity", "seed": 1, "impl": "thesis", "params": {},
+    sc = build({"scenario": "trinity_tour", "seed": 1, "impl": "thesis", "params": {},
                 "events": [(5, "teleport_robot", {"pose": [1.6, 0.6, 0.0]})]})
     assert "director" in sc.role_names and sc.events[0].tick == 5

@@ -1,17 +1,18 @@
-"""End to end, the five roles of scenarios/trinity_nav in one process: the robot plans, follows its plans and
+"""End to end, the five roles of scenarios/trinity in one process: the robot plans, follows its plans and
 reaches its goals without a collision; from an unknown start it wanders until it is localized first."""
 import math
 from pathlib import Path
 
 from bus.inproc import run_scenario
+from scenarios.experiments.navigation import absolute_paths
 from scenarios.loader import load_scenario
 
-NAV = Path(__file__).resolve().parents[1] / "scenarios" / "trinity_nav" / "scenario.toml"
+NAV = Path(__file__).resolve().parents[1] / "scenarios" / "trinity" / "scenario.toml"
 LOCALIZER_ERROR_M = 0.03      # the estimate's error the goal tolerance is measured with
 
 
 def nav_scenario(tmp_path: Path, goals: str, ticks: int, localizer: str, extra: str = "") -> Path:
-    text = NAV.read_text().replace('"../trinity/', f'"{NAV.parents[1] / "trinity"}/')
+    text = absolute_paths(NAV.read_text())
     text = text.replace('particles = 500\ninit = "uniform"', localizer)
     start = text.index("goals = [")
     text = text[:start] + f"goals = {goals}" + text[text.index("\n", start):]

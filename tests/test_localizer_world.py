@@ -3,7 +3,6 @@
 Contract: the estimate follows the true pose (which only this test reads, through the run's observer),
 a kidnapped robot is found again, and the run's fingerprint is the same in-process and over Zenoh.
 """
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +12,7 @@ from bus.inproc import run_scenario
 from scenarios.experiments import run_all
 from scenarios.experiments.runner import run_job
 from scenarios.loader import load_scenario
+from tests.conftest import tour_folder
 
 TRINITY = Path(__file__).resolve().parents[1] / "scenarios" / "trinity"
 SETTLE_CYCLES = 20
@@ -25,7 +25,7 @@ def errors_of(job):
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [1, 2])
 def test_known_start_error_below_5_cm_along_the_path(seed):
-    errors = errors_of({"scenario": "trinity", "seed": seed, "impl": "thesis",
+    errors = errors_of({"scenario": "trinity_tour", "seed": seed, "impl": "thesis",
                         "params": {"particles": 500, "init": "known"}})
     assert errors.shape[0] == 2699
     settled = errors[SETTLE_CYCLES:]          # the start is known to 4 cm / 4 degrees; one second to settle
@@ -37,7 +37,7 @@ def test_known_start_error_below_5_cm_along_the_path(seed):
 def test_the_literal_roulette_lets_the_estimate_jump_further():
     """selection_power = 1 (the thesis's roulette read literally) on the same run: the single best particle
     is now and then a neighbour several centimetres away; the default power keeps every cycle within 5 cm."""
-    literal = errors_of({"scenario": "trinity", "seed": 1, "impl": "thesis",
+    literal = errors_of({"scenario": "trinity_tour", "seed": 1, "impl": "thesis",
                          "params": {"particles": 500, "init": "known", "selection_power": 1}})[SETTLE_CYCLES:]
     assert literal.max() > 0.05 and np.count_nonzero(literal > 0.05) >= 5
 
@@ -45,7 +45,7 @@ def test_the_literal_roulette_lets_the_estimate_jump_further():
 @pytest.mark.slow
 def test_known_start_amcl_error_below_5_cm_along_the_whole_path():
     """The modern implementation in the same role meets the bound on every cycle of the tour."""
-    errors = errors_of({"scenario": "trinity", "seed": 1, "impl": "amcl",
+    errors = errors_of({"scenario": "trinity_tour", "seed": 1, "impl": "amcl",
                         "params": {"particles": 500, "init": "known"}})
     assert errors.shape[0] == 2699
     settled = errors[SETTLE_CYCLES:]
@@ -70,7 +70,7 @@ def test_with_unmapped_changes_the_tracking_filter_keeps_the_known_start():
 def test_kidnapped_robot_is_relocalized():
     # at tick 700 (leaving corridor_w eastwards) the world carries the robot 0.6 m east and 0.8 m south,
     # into corridor_e; relocalizing takes the thesis's Table 7.4 time (500 particles: 288-1664 cycles)
-    errors = errors_of({"scenario": "trinity", "seed": 2, "impl": "thesis", "ticks": 2000,
+    errors = errors_of({"scenario": "trinity_tour", "seed": 2, "impl": "thesis", "ticks": 2000,
                         "params": {"particles": 500, "init": "known"},
                         "events": [(700, "teleport_robot", {"pose": [1.6308, 0.4361, 0.2356]})]})
     assert np.median(errors[600:699]) < 0.05
@@ -83,7 +83,7 @@ def test_global_localization_with_1000_particles_succeeds_10_of_10_at_about_1_2_
     """The README's row for 1,000 particles (seeds 1-10). Measured: every seed localized, after 689 cycles
     on average; real error after localizing 0.83-1.78 cm per seed, 1.23 cm over the ten. The bounds add
     about a quarter for a change that moves the seeds' figures, not for a seed that is lost."""
-    jobs = [{"scenario": "trinity", "seed": s, "impl": "thesis", "params": {"particles": 1000, "init": "uniform"}}
+    jobs = [{"scenario": "trinity_tour", "seed": s, "impl": "thesis", "params": {"particles": 1000, "init": "uniform"}}
             for s in range(1, 11)]
     results = [r["metrics"] for r in run_all(jobs, 2, progress=False)]
     assert all(m["localized"] for m in results)
@@ -95,9 +95,7 @@ def test_global_localization_with_1000_particles_succeeds_10_of_10_at_about_1_2_
 @pytest.mark.parametrize("init", ["uniform", "known"])          # searching; tracking from the first cycle
 def test_same_fingerprint_in_process_and_over_zenoh(tmp_path, init):
     from bus.launcher import run_zenoh
-    for f in TRINITY.iterdir():
-        shutil.copy(f, tmp_path / f.name)
-    path = tmp_path / "scenario.toml"
+    path = tour_folder(tmp_path)
     path.write_text(path.read_text().replace("ticks = 2700", "ticks = 30").replace("particles = 500", "particles = 200")
                     .replace('init = "uniform"', f'init = "{init}"'))
     scenario = load_scenario(path)

@@ -64,3 +64,48 @@ def test_never_localized_has_no_error_after_localizing(tmp_path):
 
 def test_a_run_without_estimates_has_no_metrics(tmp_path):
     assert localization_metrics(record(tmp_path, estimates=False)) is None
+
+
+def record_values(folder, ticks: list[dict]):
+    """A recording of the given per-tick {key: value} writes (owner = the key's role); returns its folder."""
+    scenario = synthetic.write_scenario(folder / "scenario", ticks=len(ticks))
+    roles = sorted({key.split("/")[0] for values in ticks for key in values})
+    writer = RunWriter(folder / "run" / "run.mcap", scenario, "metrics", roles)
+    for tick, values in enumerate(ticks):
+        writes = [(key, Envelope(tick, key.split("/")[0], tick + 1, values[key]).encode()) for key in sorted(values)]
+        grant = encode_value({"tick": tick, "sim_ns": tick * 50_000_000, "due": roles, "fingerprint": bytes(32)})
+        writer.write_tick(tick, tick * 50_000_000, grant, writes, bytes(32))
+    writer.close({"ticks": len(ticks)})
+    return folder / "run"
+
+
+def _state(state: str, reason: str, since: int, goal=(1.0, 0.0)) -> dict:
+    return {"state": state, "behaviours": [], "goal_index": 0, "goal_m": None if goal is None else list(goal),
+            "reason": reason,
+            "since_tick": since}
+
+
+def test_navigation_counts_goals_reached_against_the_truth_requests_by_reason_and_map_edits(tmp_path):
+    from scenarios.metrics import navigation_metrics
+    following = _state("following_plan", "plan_ok", 1)
+    ticks = [{"world/truth": {"pose": [0.0, 0.0, 0.0]}, "functional/state": _state("wandering", "start", 0),
+              "functional/plan_request": {"request_id": 1, "reason": "new_goal"}},
+             {"world/truth": {"pose": [0.96, 0.0, 0.0]}, "functional/state": following,
+              "functional/plan_request": {"request_id": 2, "reason": "blocked"}},
+             {"world/truth": {"pose": [0.97, 0.0, 0.0]}, "functional/state": following,
+              "functional/map_updates": {"version": 1, "ops": [{"op": "remove", "id": "w"}]}},
+             {"world/truth": {"pose": [0.97, 0.0, 0.0]}, "functional/state": _state("stopped", "goal_reached", 3, None),
+              "world/collisions": {"count": 1, "events": []}},
+             {"world/truth": {"pose": [0.97, 0.0, 0.0]}, "functional/state": _state("stopped", "goal_reached", 3, None),
+              "functional/plan_request": {"request_id": 3, "reason": "blocked"}}]
+    metrics = navigation_metrics(record_values(tmp_path, ticks))
+    assert [t for t, _ in metrics.goals_reached] == [3]             # entered once, held for two ticks
+    assert metrics.goals_reached[0][1] == pytest.approx(0.03)       # the truth of tick 2 against the goal
+    assert metrics.plan_requests == {"blocked": 2, "new_goal": 1}
+    assert metrics.map_changes == 1 and metrics.collisions == 1
+    assert (metrics.final_state, metrics.final_reason) == ("stopped", "goal_reached")
+
+
+def test_a_run_without_a_functional_layer_has_no_navigation_metrics(tmp_path):
+    from scenarios.metrics import navigation_metrics
+    assert navigation_metrics(record(tmp_path)) is None

@@ -40,25 +40,25 @@ def _distance_m(pose, xy) -> float:
 
 
 @pytest.fixture(scope="module")
-def trinity():
-    return load_scenario("trinity").with_overrides(ticks=120)
+def tour():
+    return load_scenario("trinity_tour").with_overrides(ticks=120)
 
 
-def test_every_world_scenario_has_a_director_for_operator_events(trinity):
-    assert "director" in trinity.role_names
+def test_every_world_scenario_has_a_director_for_operator_events(tour):
+    assert "director" in tour.role_names
 
 
-def test_an_injected_teleport_moves_the_robot_the_tick_after_and_is_deterministic(trinity):
+def test_an_injected_teleport_moves_the_robot_the_tick_after_and_is_deterministic(tour):
     event = {"action": "teleport_robot", "pose": KIDNAP}
-    poses, fingerprint = _truth_poses(trinity, injections=[(60, [event])])
+    poses, fingerprint = _truth_poses(tour, injections=[(60, [event])])
     assert _distance_m(poses[59], KIDNAP) > 1.0
     assert _distance_m(poses[61], KIDNAP) < 0.02      # applied at the world's step of tick 61, then one tick driven
-    again, fingerprint_again = _truth_poses(trinity, injections=[(60, [event])])
+    again, fingerprint_again = _truth_poses(tour, injections=[(60, [event])])
     assert fingerprint_again == fingerprint
-    assert _truth_poses(trinity)[1] != fingerprint
+    assert _truth_poses(tour)[1] != fingerprint
 
 
-def test_a_malformed_operator_request_is_refused_with_a_reason_and_the_run_goes_on(trinity):
+def test_a_malformed_operator_request_is_refused_with_a_reason_and_the_run_goes_on(tour):
     hub = InprocHub()
     keys = RunKeys("inproc")
     operator = hub.transport()
@@ -70,14 +70,14 @@ def test_a_malformed_operator_request_is_refused_with_a_reason_and_the_run_goes_
         if tick == 10:
             operator.put(keys.ctl("event"), bad)
 
-    result = run_scenario(trinity, hub=hub, on_tick=at_tick)
-    assert result.ticks == trinity.ticks
+    result = run_scenario(tour, hub=hub, on_tick=at_tick)
+    assert result.ticks == tour.ticks
     assert answers, "no refusal was sent"
     assert b"action" in answers[0]
 
 
 def _start_run(tmp_path, ticks: int) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "scenarios.cli", "run", "trinity", "--ticks", str(ticks),
+    return subprocess.Popen([sys.executable, "-m", "scenarios.cli", "run", "trinity_tour", "--ticks", str(ticks),
                              "--out", str(tmp_path), "--json", "--no-rrd", "--timeout", "120"], cwd=REPO, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
 
@@ -97,10 +97,10 @@ def _wait_until_ticking(run_dir, process, timeout_s: float = 120.0) -> None:
 
 def test_simrob_edit_over_zenoh_is_recorded_and_replays_exactly(tmp_path):
     process = _start_run(tmp_path, 700)
-    run_dir = tmp_path / "trinity-s1"
+    run_dir = tmp_path / "trinity_tour-s1"
     try:
         _wait_until_ticking(run_dir, process)
-        edit = run_cli("edit", "teleport", *map(str, KIDNAP), "--run", "trinity-s1", "--out", str(tmp_path))
+        edit = run_cli("edit", "teleport", *map(str, KIDNAP), "--run", "trinity_tour-s1", "--out", str(tmp_path))
         assert edit.returncode == 0, edit.stderr
         tick = last_json(edit.stdout)["tick"]
         out, err = process.communicate(timeout=300)

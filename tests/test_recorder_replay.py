@@ -21,6 +21,7 @@ from recorder.reader import RunReader
 from recorder.replay import max_abs_difference, replay
 from recorder.writer import RunWriter
 from scenarios.loader import load_scenario
+from tests.conftest import tour_folder
 
 TOML = """\
 [run]
@@ -224,7 +225,7 @@ def test_a_recording_with_another_seed_replays_with_that_seed(tmp_path):
 
 
 def test_trinity_replays_with_the_world_live_against_the_recorded_driver(tmp_path):
-    scenario = load_scenario("trinity").with_overrides(ticks=120)
+    scenario = load_scenario("trinity_tour").with_overrides(ticks=120)
     writer = RunWriter(tmp_path / "run.mcap", scenario, "trinity-check", list(scenario.role_names))
     result = bus_inproc.run_scenario(scenario, sinks=[writer], run_id="trinity-check")
     for live in (["world"], [r for r in scenario.role_names if r != "world"]):
@@ -253,15 +254,10 @@ def test_a_recording_of_another_scenario_version_is_reported_before_replaying(co
 
 
 def test_a_localizer_replays_against_a_recorded_sensor_stream(tmp_path):
-    """trinity with a localizer: the localizer alone live reproduces the run; another localizer
+    """The Trinity tour with a localizer: the localizer alone live reproduces the run; another localizer
     implementation against the same recorded stream is reported from its first estimate on."""
-    import shutil
-
-    from scenarios.loader import SCENARIOS_DIR
-    folder = tmp_path / "scenario"
-    shutil.copytree(SCENARIOS_DIR / "trinity", folder)
-    toml = folder / "scenario.toml"
-    toml.write_text(toml.read_text().replace("particles = 500", "particles = 100"))  # trinity has a localizer
+    toml = tour_folder(tmp_path / "scenario")
+    toml.write_text(toml.read_text().replace("particles = 500", "particles = 100"))  # the tour has a localizer
     scenario = load_scenario(toml).with_overrides(ticks=40)
     writer = RunWriter(tmp_path / "run" / "run.mcap", scenario, "trinity-localizer", list(scenario.role_names))
     headings = {"thesis": {}, "amcl": {}}

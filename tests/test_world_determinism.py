@@ -79,7 +79,7 @@ def test_in_process_runs_repeat_and_the_tour_is_collision_free():
             collisions.extend(writes["world/collisions"]["events"])
             poses.append(writes["world/truth"]["pose"])
 
-    scenario = load_scenario("trinity")
+    scenario = load_scenario("trinity_tour")
     first = run_scenario(scenario, observer=observe)
     assert collisions == [] and len(poses) == scenario.ticks
     end = poses[-1]
@@ -92,9 +92,8 @@ def test_in_process_runs_repeat_and_the_tour_is_collision_free():
 def test_a_director_edit_reaches_the_world_one_tick_later(tmp_path):
     from bus.inproc import run_scenario
     from scenarios.loader import SCENARIOS_DIR, load_scenario
-    text = (SCENARIOS_DIR / "trinity" / "scenario.toml").read_text().replace("ticks = 2700", "ticks = 110")
-    for name in ("plan.dxf", "regions.dxf", "topology.txt"):
-        text = text.replace(f'"{name}"', f'"{SCENARIOS_DIR / "trinity" / name}"')
+    text = (SCENARIOS_DIR / "trinity_tour" / "scenario.toml").read_text().replace("ticks = 2700", "ticks = 110")
+    text = text.replace('"../trinity/', f'"{SCENARIOS_DIR / "trinity"}/')
     edited = tmp_path / "edited.toml"
     edited.write_text(text + '\n[[events]]\nat_tick = 100\naction = "add_object"\nname = "crate"\nshape = "box"\n'
                       'size_m = [0.1, 0.1, 0.2]\npose = [1.15, 1.45, 0.0]\n')

@@ -70,7 +70,7 @@ def drive(scenario, ticks: int):
 
 
 def test_pieces_are_exact():
-    scenario = load_scenario("trinity")
+    scenario = load_scenario("trinity_tour")
     robot = robot_config(scenario)
     pieces = path_pieces("x", scenario.role("vital").params["path"], 0.085, 0.05, robot)
     for (n, command), item in zip(pieces, scenario.role("vital").params["path"]):

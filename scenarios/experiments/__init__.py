@@ -53,7 +53,7 @@ def _mean(values: list) -> float | None:
 
 # --- experiment definitions: a list of jobs and a report ---------------------------------------------
 def jobs_global(args) -> list[dict]:
-    return [{"set": n, "scenario": "trinity", "seed": s, "ticks": args.ticks, "impl": args.impl,
+    return [{"set": n, "scenario": "trinity_tour", "seed": s, "ticks": args.ticks, "impl": args.impl,
              "params": {"particles": n, "init": "uniform"}} for n in (100, 500, 1000) for s in range(1, args.seeds + 1)]
 
 
@@ -116,7 +116,7 @@ def report_pipca(results: list[dict]) -> list[str]:
 
 
 def jobs_relocalize(args) -> list[dict]:
-    return [{"set": n, "scenario": "trinity", "seed": 1, "pose": i + 1, "ticks": args.ticks, "impl": args.impl,
+    return [{"set": n, "scenario": "trinity_tour", "seed": 1, "pose": i + 1, "ticks": args.ticks, "impl": args.impl,
              "params": {"particles": n, "init": "known", "init_pose": list(WRONG_POSES[i]), "init_probability": 0.99}}
             for n in (100, 500, 1000) for i in range(min(args.seeds, len(WRONG_POSES)))]
 
@@ -183,7 +183,7 @@ def report_dynamic(results: list[dict]) -> list[str]:
 
 
 def jobs_figure(args) -> list[dict]:
-    return [{"set": "fig", "scenario": "trinity", "seed": 1, "ticks": args.ticks or 500, "impl": args.impl,
+    return [{"set": "fig", "scenario": "trinity_tour", "seed": 1, "ticks": args.ticks or 500, "impl": args.impl,
              "params": {"particles": 500, "init": "uniform"}, "series": True}]
 
 

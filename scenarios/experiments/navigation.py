@@ -1,4 +1,4 @@
-"""The navigation experiment of §7.2.1 (Tab. 7.8) on the five-role stack of scenarios/trinity_nav.
+"""The navigation experiment of §7.2.1 (Tab. 7.8) on the five-role stack of scenarios/trinity.
 
 `python -m scenarios.experiments.navigation NAME [--seeds N] [--jobs N] [--particles N] [--ticks N] [--json]`:
 
@@ -6,7 +6,7 @@
   whether it was reached (the estimate within the goal tolerance) with no collision, the true distance
   to the goal then, the plan's length, the time to reach it, the mean real localization error on the
   way and the relocalizations (falls back to Wandering). Printed beside the thesis's Tab. 7.8.
-* `navigate-unmapped` (§7.2.2) and `navigate-moving` (§7.2.3): trinity_nav's five goals in one run from
+* `navigate-unmapped` (§7.2.2) and `navigate-moving` (§7.2.3): trinity's five goals in one run from
   the known start, in the world of trinity_furniture (furniture the map lacks) or trinity_movers (seven
   people walking); goals reached, collisions, plan requests by reason, map edits, mean real error.
 """
@@ -24,17 +24,27 @@ from pathlib import Path
 from bus.inproc import run_scenario
 from scenarios.loader import load_scenario
 
-NAV = Path(__file__).resolve().parents[1] / "trinity_nav" / "scenario.toml"
+NAV = Path(__file__).resolve().parents[1] / "trinity" / "scenario.toml"
+ARENA = NAV.parent
 
 #: The ten goals of Tab. 7.8 / Fig. 7.8 as the [planning] table of scenarios/trinity gives them.
-GOALS = [tuple(g) for g in tomllib.loads((NAV.parents[1] / "trinity" / "scenario.toml").read_text())["planning"]["goals"]]
+GOALS = [tuple(g) for g in tomllib.loads(NAV.read_text())["planning"]["goals"]]
+
+
+def absolute_paths(text: str) -> str:
+    """A Trinity scenario's text with its file names (local, or ../trinity/ from a sibling scenario) made
+    absolute, so that it can be written anywhere."""
+    for item in sorted(ARENA.iterdir()):
+        for quoted in (f'"{item.name}"', f'"../trinity/{item.name}"'):
+            text = text.replace(quoted, f'"{item}"')
+    return text
 #: Tab. 7.8: path length (cm) per simulation; every goal reached.
 THESIS_LENGTH_CM = [265.54, 180.43, 196.83, 255.60, 150.77, 197.25, 114.12, 88.91, 125.25, 168.23]
 
 
 def scenario_text(goal: tuple[float, float], seed: int, ticks: int, particles: int) -> str:
-    """trinity_nav from the known start, one goal."""
-    text = NAV.read_text().replace('"../trinity/', f'"{NAV.parents[1] / "trinity"}/')
+    """trinity from the known start, one goal."""
+    text = absolute_paths(NAV.read_text())
     text = text.replace('particles = 500\ninit = "uniform"', f'particles = {particles}\ninit = "known"')
     start = text.index("goals = [")
     text = text[:start] + f"goals = [[{goal[0]}, {goal[1]}]]" + text[text.index("\n", start):]
@@ -86,12 +96,12 @@ def world_block(name: str) -> str:
     """The [world] section (with its objects and movers) of a shipped scenario, paths made absolute."""
     text = (NAV.parents[1] / name / "scenario.toml").read_text()
     block = text[text.index("[world]"):text.index("[maps]")]
-    return block.replace('"../trinity/', f'"{NAV.parents[1] / "trinity"}/')
+    return absolute_paths(block)
 
 
 def run_tour(job: dict) -> dict:
-    """trinity_nav's five goals from the known start in the world of job["world"] (a shipped scenario)."""
-    text = NAV.read_text().replace('"../trinity/', f'"{NAV.parents[1] / "trinity"}/')
+    """trinity's five goals from the known start in the world of job["world"] (a shipped scenario)."""
+    text = absolute_paths(NAV.read_text())
     text = text.replace('particles = 500\ninit = "uniform"', f'particles = {job["particles"]}\ninit = "known"')
     text = text.replace(text[text.index("[world]"):text.index("[maps]")], world_block(job["world"]))
     text = text.replace("ticks = 6000", f"ticks = {job['ticks']}").replace("seed = 1\n", f"seed = {job['seed']}\n")
