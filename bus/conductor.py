@@ -248,13 +248,15 @@ class Conductor:
     def _take_injections(self, tick: int) -> list[dict]:
         """The operator events the director publishes at `tick`: scheduled ones, then those received."""
         events = self.injections.pop(tick, [])
+        nonces = [request["nonce"] for request in self.operator_requests]
         for request in self.operator_requests:
             events.extend(request["events"])
-            announcement = encode_value({"role": DIRECTOR, "tick": tick, "nonce": request["nonce"],
-                                         "events": request["events"]})
-            self.operator_done[request["nonce"]] = announcement
-            self.transport.put(self.keys.ctl("operator"), announcement)
         self.operator_requests = []
+        if events:  # announced for the recording (a replay's scheduled ones too, so a re-recording keeps them)
+            announcement = encode_value({"role": DIRECTOR, "tick": tick, "events": events, "nonces": nonces})
+            for nonce in nonces:
+                self.operator_done[nonce] = announcement
+            self.transport.put(self.keys.ctl("operator"), announcement)
         return events
 
     # -- presence -----------------------------------------------------------------------------------------------

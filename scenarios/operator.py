@@ -73,7 +73,7 @@ def send_events(scenario: Any, endpoint: str, run_id: str, credentials: Path | N
             message = decode_value(bytes(payload))
         except CodecError:
             return
-        if isinstance(message, dict) and message.get("nonce") == nonce:
+        if isinstance(message, dict) and (message.get("nonce") == nonce or nonce in message.get("nonces", ())):
             answer.update(message)
 
     request = encode_value({"nonce": nonce, "events": events})

@@ -38,18 +38,24 @@ def mcap_messages(path: Path) -> list[tuple[str, int, bytes]]:
                 for _schema, channel, message in make_reader(handle).iter_messages(log_time_order=False)]
 
 
-def tour_folder(dest: Path) -> Path:
-    """A copy of the Trinity arena's files with the scripted tour's scenario (trinity_tour) beside them, its
-    paths made local, for tests that edit the scenario; returns the scenario file."""
+def arena_folder(dest: Path, scenario: str = "trinity") -> Path:
+    """A copy of the Trinity arena's files with one of its scenarios beside them (trinity: the whole stack;
+    trinity_tour: the scripted tour), its paths made local, for tests that edit the scenario (recordings
+    carry the files, so paths stay relative); returns the scenario file."""
     arena = REPO / "scenarios" / "trinity"
     dest.mkdir(parents=True, exist_ok=True)
     for item in arena.iterdir():
         if item.name != "scenario.toml":
             (dest / item.name).write_bytes(item.read_bytes())
-    tour = (REPO / "scenarios" / "trinity_tour" / "scenario.toml").read_text()
+    text = (REPO / "scenarios" / scenario / "scenario.toml").read_text()
     path = dest / "scenario.toml"
-    path.write_text(tour.replace('"../trinity/', '"'))
+    path.write_text(text.replace('"../trinity/', '"'))
     return path
+
+
+def tour_folder(dest: Path) -> Path:
+    """arena_folder with the scripted tour (trinity_tour)."""
+    return arena_folder(dest, "trinity_tour")
 
 
 def last_json(stdout: str) -> dict:
