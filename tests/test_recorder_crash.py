@@ -68,8 +68,10 @@ def test_killed_while_waiting_keeps_every_flushed_tick(tmp_path):
 def test_killed_while_writing_keeps_a_consistent_prefix(tmp_path):
     kill_writer(tmp_path, flushed=200, keep_going=True)
     reader = RunReader(tmp_path / "run", quiet=True)
-    assert assert_prefix_of_synthetic(reader) >= 200
-    assert reader.fingerprint == reader.fingerprint_at(reader.last_tick)
+    count = assert_prefix_of_synthetic(reader)
+    assert count >= 200 and reader.last_tick == count - 1
+    written = list(synthetic.ticks(count + 1, particles=50))   # what the writer made, one tick past the cut
+    assert reader.fingerprint == written[count - 1].fingerprint != written[count].fingerprint
 
 
 @pytest.fixture
@@ -210,7 +212,7 @@ def test_a_segment_of_another_run_is_refused(tmp_path, closed_run):
 def test_a_recorder_process_killed_mid_run_over_zenoh_leaves_every_tick(tmp_path):
     """counters over a local Zenoh router; the recorder process is SIGKILLed when tick 80 closes and
     started again: the run pauses, the new recorder continues in run.001.mcap, nothing is missing."""
-    launcher = pytest.importorskip("bus.launcher")
+    from bus import launcher
     from bus.conductor import RECORDER
     from bus.inproc import run_scenario
     from bus.process import run_conductor
