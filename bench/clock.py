@@ -2,6 +2,9 @@
 
 All three numbers come from the same run on the same machine, so their ratios mean something even when
 the machine is loaded: the framework over Zenoh against the bare barrier is the figure of merit.
+`--sweep` adds how the cost grows: ticks/s against 1, 2, 4, 8 and 16 participants, each beside a bare
+barrier of as many answering processes measured just before it (`--png PATH` plots it, when matplotlib
+is installed).
 """
 from __future__ import annotations
 
@@ -18,6 +21,7 @@ from pathlib import Path
 from bus.participant import Participant
 
 ROLES = 7
+SWEEP = (1, 2, 4, 8, 16)
 
 
 class Idle(Participant):
@@ -26,10 +30,10 @@ class Idle(Participant):
     period = 1
 
 
-def _idle_scenario(folder: Path, ticks: int):
+def _idle_scenario(folder: Path, ticks: int, participants: int = ROLES):
     from scenarios.loader import load_scenario
-    roles = "".join(f'[roles.idle{i}]\nimpl = "bench.clock:Idle"\n' for i in range(ROLES))
-    path = folder / "idle.toml"
+    roles = "".join(f'[roles.idle{i}]\nimpl = "bench.clock:Idle"\n' for i in range(participants))
+    path = folder / f"idle{participants}.toml"
     path.write_text(f'[run]\nname = "idle"\nseed = 1\ndt_s = 0.05\nticks = {ticks}\n{roles}')
     return load_scenario(path)
 
@@ -64,8 +68,44 @@ def framework_inproc(scenario) -> float:
 def framework_zenoh(scenario, folder: Path) -> float:
     from bus.launcher import run_zenoh
     rate = _Rate()
-    run_zenoh(scenario, folder / "run", "bench-clock", record=False, on_tick=rate)
+    run_zenoh(scenario, folder / f"run{len(scenario.role_names)}", "bench-clock", record=False, on_tick=rate)
     return rate.ticks_per_s
+
+
+def sweep(folder: Path, ticks: int, counts: tuple[int, ...] = SWEEP) -> list[dict]:
+    """Ticks/s of the framework over Zenoh and of a bare barrier, for each number of participants."""
+    rows = []
+    for count in counts:
+        bare = bare_barrier(ticks, count)
+        framework = framework_zenoh(_idle_scenario(folder, ticks, count), folder)
+        rows.append({"participants": count, "bare_barrier_ticks_per_s": bare, "zenoh_ticks_per_s": framework,
+                     "zenoh_over_bare": framework / bare})
+    return rows
+
+
+def plot(rows: list[dict], path: Path) -> bool:
+    """Ticks/s against participants, framework and bare barrier; False when matplotlib is not installed."""
+    try:
+        import matplotlib
+    except ImportError:
+        return False
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    counts = [r["participants"] for r in rows]
+    figure, axes = plt.subplots(figsize=(6, 4))
+    axes.plot(counts, [r["bare_barrier_ticks_per_s"] for r in rows], "o--", label="bare Zenoh barrier")
+    axes.plot(counts, [r["zenoh_ticks_per_s"] for r in rows], "o-", label="simrob lockstep over Zenoh")
+    axes.set_xscale("log", base=2)
+    axes.set_xticks(counts, [str(c) for c in counts])
+    axes.set_xlabel("participants (processes answering each grant)")
+    axes.set_ylabel("ticks per second")
+    axes.set_ylim(bottom=0)
+    axes.grid(True, alpha=0.3)
+    axes.legend()
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+    return True
 
 
 def _bare_client(endpoint: str, index: int) -> None:
@@ -83,8 +123,8 @@ def _bare_client(endpoint: str, index: int) -> None:
     session.close()
 
 
-def bare_barrier(ticks: int) -> float:
-    """One granting process (here) and ROLES answering processes through a plain router (no ACL)."""
+def bare_barrier(ticks: int, participants: int = ROLES) -> float:
+    """One granting process (here) and `participants` answering processes through a plain router (no ACL)."""
     import zenoh
     from bus.acl import client_config
     from bus.process import free_port, wait_for_port
@@ -95,14 +135,14 @@ def bare_barrier(ticks: int) -> float:
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}}})))
     wait_for_port("127.0.0.1", port, 10)
     clients = [subprocess.Popen([sys.executable, "-m", "bench.clock", "--bare-client", endpoint, str(i)])
-               for i in range(ROLES)]
+               for i in range(participants)]
     session = zenoh.open(zenoh.Config.from_json5(client_config([endpoint], None, None)))
     alive: set[str] = set()
     all_alive = threading.Event()
 
     def on_alive(sample):
         alive.add(str(sample.key_expr))
-        if len(alive) == ROLES:
+        if len(alive) == participants:
             all_alive.set()
 
     session.liveliness().declare_subscriber("bare/alive/*", on_alive, history=True)
@@ -113,10 +153,10 @@ def bare_barrier(ticks: int) -> float:
     all_alive.wait(30)
     warm_up = b"warm-up"
     answered: set[str] = set()
-    while len(answered) < ROLES:  # until every client's subscription has reached the router
+    while len(answered) < participants:  # until every client's subscription has reached the router
         grant.put(warm_up)
         deadline = time.monotonic() + 0.5
-        while len(answered) < ROLES and time.monotonic() < deadline:
+        while len(answered) < participants and time.monotonic() < deadline:
             try:
                 key, payload = dones.get(timeout=0.1)
             except queue.Empty:
@@ -133,7 +173,7 @@ def bare_barrier(ticks: int) -> float:
         payload = tick.to_bytes(8, "little")
         grant.put(payload)
         count = 0
-        while count < ROLES:
+        while count < participants:
             if dones.get(timeout=10)[1] == payload:
                 count += 1
     elapsed = time.perf_counter() - started
@@ -149,6 +189,8 @@ def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="simrob bench clock", description=__doc__)
     parser.add_argument("--ticks", type=int, default=2000)
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--sweep", action="store_true", help="also ticks/s against 1, 2, 4, 8, 16 participants")
+    parser.add_argument("--png", type=Path, help="plot the sweep to this PNG (implies --sweep; needs matplotlib)")
     parser.add_argument("--bare-client", nargs=2, metavar=("ENDPOINT", "INDEX"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.bare_client:
@@ -160,9 +202,13 @@ def main(argv: list[str]) -> int:
         bare = bare_barrier(args.ticks)
         zenoh_rate = framework_zenoh(scenario, folder)
         inproc = framework_inproc(scenario)
+        rows = sweep(folder, args.ticks) if args.sweep or args.png else []
     report = {"participants": ROLES, "ticks": args.ticks, "bare_barrier_ticks_per_s": bare,
               "zenoh_ticks_per_s": zenoh_rate, "inproc_ticks_per_s": inproc,
               "zenoh_over_bare": zenoh_rate / bare, "inproc_over_bare": inproc / bare}
+    if rows:
+        report["sweep"] = rows
+    plotted = plot(rows, args.png) if args.png else False
     if args.json:
         print(json.dumps(report))
     else:
@@ -170,6 +216,15 @@ def main(argv: list[str]) -> int:
         print(f"  bare Zenoh barrier      {bare:9.0f} ticks/s   1.00x")
         print(f"  framework over Zenoh    {zenoh_rate:9.0f} ticks/s   {zenoh_rate / bare:.2f}x of bare")
         print(f"  framework in-process    {inproc:9.0f} ticks/s   {inproc / bare:.2f}x of bare")
+        if rows:
+            print("ticks/s against participants (each beside a bare barrier of as many processes)")
+            print(f"  {'participants':>12} {'bare barrier':>13} {'framework':>10} {'ratio':>6}")
+            for r in rows:
+                print(f"  {r['participants']:>12} {r['bare_barrier_ticks_per_s']:>13.0f} "
+                      f"{r['zenoh_ticks_per_s']:>10.0f} {r['zenoh_over_bare']:>5.2f}x")
+    if args.png:
+        print(f"plot: {args.png}" if plotted else "plot: not drawn (matplotlib is not installed)",
+              file=sys.stderr)
     return 0
 
 

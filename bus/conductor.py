@@ -13,6 +13,7 @@ from bus.errors import SimulationError
 from bus.fingerprint import GENESIS, fold
 from bus.keys import RunKeys
 from bus.messages import Done, Grant
+from bus.timing import TickTimes
 from bus.transport import Transport
 
 RECORDER = "recorder"
@@ -36,6 +37,7 @@ class RunSummary:
     steps: dict[str, int] = field(default_factory=dict)
     error: str | None = None
     faults: list[dict] = field(default_factory=list)
+    times: dict = field(default_factory=dict)  # the conductor's TickTimes (wall-clock facts, not compared)
 
 
 class Conductor:
@@ -78,6 +80,7 @@ class Conductor:
         self.steps: dict[str, int] = {}
         self.missing_since: float | None = None
         self._regrant_armed = False
+        self.times = TickTimes()  # codec: done decoding, folding, grant encoding; step: scheduling
         self.dropped = 0
         self.swap_requests: dict[str, dict] = {}
         self.swapping: dict | None = None      # the swap in progress: role, impl, nonce, tick, phase
@@ -328,11 +331,14 @@ class Conductor:
     # -- the clock ----------------------------------------------------------------------------------------------
     def _on_done(self, keyexpr: str, payload: bytes) -> None:
         role = self.keys.last_segment(keyexpr)
+        started = time.perf_counter()
         try:
             done = Done.decode(bytes(payload))
         except CodecError:
             self.dropped += 1
             return
+        finally:
+            self.times.add("codec", started)
         if done.role != role:
             self.dropped += 1
             return
@@ -405,7 +411,9 @@ class Conductor:
         if grant.final:
             self._finish(None)
             return
+        started = time.perf_counter()
         self.fingerprint = fold(self.fingerprint, grant.tick, digests)
+        self.times.add("codec", started)
         self.latest.update(manifest)
         self.ticks += 1
         for role, keys in self.wakes_on.items():
@@ -447,7 +455,13 @@ class Conductor:
             self._finish(None)
 
     def _publish_grant(self) -> None:
-        self.transport.put(self.keys.grant, self.grant.encode())
+        now = time.perf_counter()
+        encoded = self.grant.encode()
+        now = self.times.add("codec", now)
+        self.transport.put(self.keys.grant, encoded)
+        self.times.add("transport", now)
+        self.times.grant_seen()
+        self.times.done_sent()
 
     def _finish(self, error: Exception | None) -> None:
         if self.finished:
@@ -466,6 +480,6 @@ class Conductor:
             dropped=self.dropped + sum(d for d, _ in self.counters.values()),
             forged=sum(f for _, f in self.counters.values()),
             pauses=self.pauses, steps=dict(sorted(self.steps.items())),
-            error=None if error is None else str(error), faults=list(self.faults))
+            error=None if error is None else str(error), faults=list(self.faults), times=self.times.as_dict())
         if self.on_finish is not None:
             self.on_finish(summary)

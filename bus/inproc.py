@@ -40,6 +40,7 @@ class RunResult:
     run_id: str
     summary: RunSummary
     swaps: list[dict] = field(default_factory=list)
+    times: dict[str, dict] = field(default_factory=dict)  # component -> TickTimes.as_dict() (wall clock)
 
     def as_dict(self) -> dict[str, Any]:
         return {"fingerprint": self.fingerprint, "ticks": self.ticks, "sim_s": self.sim_s, "wall_s": self.wall_s,
@@ -111,5 +112,10 @@ def run_scenario(scenario: Scenario, observer: Observer | None = None, sinks: li
     replicas = [node.replica for node in nodes] + ([recorder.replica] if recorder else [])
     dropped = conductor.dropped + sum(r.dropped for r in replicas)  # exact: every component is here
     forged = sum(r.forged for r in replicas)
+    times = {"conductor": summary.times}
+    for node in nodes:
+        times[node.role if node.role not in times else f"{node.role}@{node.instance[:8]}"] = node.times.as_dict()
+    if recorder:
+        times[RECORDER] = recorder.times.as_dict()
     return RunResult(summary.fingerprint, summary.ticks, summary.sim_s, wall_s, dropped, forged,
-                     "inproc", run_id, summary, conductor.swaps)
+                     "inproc", run_id, summary, conductor.swaps, times)

@@ -13,6 +13,7 @@ from bus.conductor import RECORDER
 from bus.errors import SimulationError
 from bus.inproc import RunResult
 from bus.process import free_port, run_conductor, wait_for_port
+from bus.timing import LOG_PREFIX
 from scenarios.model import Scenario
 
 STOP_GRACE_S = 10.0
@@ -130,6 +131,17 @@ class LocalStack:
         if router is not None:
             terminate(router, 5.0)
 
+    def tick_times(self) -> dict[str, dict]:
+        """Each process's TickTimes, from the line it logged when it left (a process that logged none is left out)."""
+        times = {}
+        for name in self.processes:
+            log = self.logs / f"{name}.log"
+            lines = log.read_text(errors="replace").splitlines() if log.is_file() else []
+            for line in lines:
+                if line.startswith(f"{name}: {LOG_PREFIX}"):
+                    times[name] = json.loads(line[len(f"{name}: {LOG_PREFIX}"):])
+        return times
+
     def failed_roles(self) -> dict[str, int]:
         return {name: p.returncode for name, p in self.processes.items()
                 if name != "router" and p.returncode not in (0, None)}
@@ -155,5 +167,6 @@ def run_zenoh(scenario: Scenario, run_dir: Path, run_id: str, record: bool, miss
         name = sorted(failed)[0]
         raise SimulationError(name, None, None, f"process exited with code {failed[name]}; "
                                                 f"see {stack.logs / (name + '.log')}")
+    times = {"conductor": summary.times, **stack.tick_times()}
     return RunResult(summary.fingerprint, summary.ticks, summary.sim_s, wall_s, summary.dropped, summary.forged,
-                     "zenoh", run_id, summary)
+                     "zenoh", run_id, summary, times=times)

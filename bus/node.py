@@ -1,17 +1,18 @@
 """One role's runtime: keeps a replica of what the role reads, steps on grants, writes under its own prefix."""
 from __future__ import annotations
 
+import time
 import uuid
 from dataclasses import replace
 from typing import Any
 
-import numpy as np
 
 from bus.codec import CodecError, Envelope, decode_value, digest, encode_value, peek_envelope
 from bus.errors import SimulationError
 from bus.keys import CONTROL_ROLES, GROUND_TRUTH_KEYS, RunKeys, split_key, valid_name
 from bus.messages import Done, Grant
 from bus.participant import Context, Entry, Participant, Snapshot
+from bus.timing import TickTimes
 from bus.transport import Transport
 
 HISTORY = 2          # versions kept per key: the one a step may read and the one written in this tick
@@ -146,6 +147,7 @@ class Node:
         self.welcomed = False
         self.refused: str | None = None
         self.steps = 0
+        self.times = TickTimes()
 
     # -- start-up -------------------------------------------------------------------------------------------
     def start(self) -> None:
@@ -263,11 +265,14 @@ class Node:
             self.transport.loop.call_later(REFUSED_RETRY_S, self._retry_hello)
 
     def _on_grant(self, payload: bytes) -> None:
+        started = time.perf_counter()
         try:
             grant = Grant.decode(bytes(payload))
         except CodecError:
             self.replica.dropped += 1
             return
+        finally:
+            self.times.add("codec", started)
         if grant.final:
             self.finished = True
             return
@@ -280,11 +285,15 @@ class Node:
             if grant.tick == self.last_done.tick:  # our done may have been lost: say it again
                 self.transport.put(self.keys.done(self.role), self.last_done.encode())
             return
+        self.times.grant_seen()
         self.pending = grant
         self._try_step()
 
     def _on_sample(self, keyexpr: str, payload: bytes) -> None:
-        if self.replica.accept(keyexpr, payload) is not None and self.pending is not None:
+        started = time.perf_counter()
+        accepted = self.replica.accept(keyexpr, payload)
+        self.times.add("codec", started)
+        if accepted is not None and self.pending is not None:
             self._try_step()
 
     def _missing(self, grant: Grant) -> list[str]:
@@ -305,8 +314,10 @@ class Node:
         return Snapshot(self.role, grant.tick, frozenset(self.reads), entries, tuple(grant.inject.get(self.role, ())))
 
     def _step(self, grant: Grant) -> None:
-        tick = grant.tick
+        tick, times = grant.tick, self.times
+        now = time.perf_counter()
         outputs = self.participant.step(tick, self._snapshot(grant))
+        now = times.add("step", now)
         if not isinstance(outputs, dict):
             raise SimulationError(self.role, tick, None, f"step returned {type(outputs).__name__}, not a dict")
         writes: dict[str, tuple[int, bytes]] = {}
@@ -322,8 +333,10 @@ class Node:
             history[seq] = payload
             for old in sorted(history)[:-HISTORY]:
                 del history[old]
-            self.transport.put(self.keys.bb(key), payload)
             writes[key] = (seq, digest(payload))
+            now = times.add("codec", now)
+            self.transport.put(self.keys.bb(key), payload)
+            now = times.add("transport", now)
         wanted = self.participant.next_tick(tick)
         if wanted is not None and wanted <= tick:
             raise SimulationError(self.role, tick, None, f"next_tick returned {wanted}, which is not after {tick}")
@@ -333,7 +346,11 @@ class Node:
             done = replace(done, checkpoint=self._checkpoint(done))
         self.last_done = done
         self.steps += 1
-        self.transport.put(self.keys.done(self.role), done.encode())
+        encoded = done.encode()
+        now = times.add("codec", now)
+        self.transport.put(self.keys.done(self.role), encoded)
+        times.add("transport", now)
+        times.done_sent()
 
     def _checkpoint(self, done: Done) -> bytes:
         """Everything needed to redo the next tick after a crash, as an envelope (it travels in `done`)."""

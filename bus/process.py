@@ -1,6 +1,7 @@
 """Entry points that run one component of a Zenoh run as a process: a role, the recorder, the conductor."""
 from __future__ import annotations
 
+import json
 import socket
 import sys
 import time
@@ -13,6 +14,7 @@ from bus.errors import ScenarioError, SimulationError
 from bus.keys import RunKeys
 from bus.loop import EventLoop
 from bus.record_node import RecordNode, TickSink
+from bus.timing import LOG_PREFIX
 from bus.zenoh_transport import ZenohTransport
 from scenarios.model import Scenario
 
@@ -68,6 +70,7 @@ def run_role(scenario: Scenario, role: str, endpoint: str, run_id: str, credenti
         transport.loop.call_later(TAKEOVER_TIMEOUT_S, lambda: None if node.announced else transport.loop.stop())
     transport.loop.run(until=lambda: node.finished or (node.refused is not None and time.monotonic() > give_up))
     node.close()
+    log_tick_times(role, node.times.as_dict())
     if node.refused is not None and not node.welcomed:
         raise SimulationError(role, None, node.keys.alive_of_role(role),
                               f"another instance ({node.refused[:8]}) already serves this role in the run at "
@@ -79,6 +82,12 @@ def run_role(scenario: Scenario, role: str, endpoint: str, run_id: str, credenti
     return node.steps
 
 
+def log_tick_times(role: str, times: dict) -> None:
+    """One line on stderr (the role's log) saying where its ticks went; `simrob bench stack` reads it."""
+    if times["ticks"]:
+        print(f"{role}: {LOG_PREFIX}{json.dumps(times)}", file=sys.stderr, flush=True)
+
+
 def run_recorder(endpoint: str, run_id: str, credentials: Path | None, open_sinks) -> int:
     """Run the recorder role until the final grant; returns the last tick persisted.
     `open_sinks(resumed)` opens the sinks: resumed is True when this recorder continues a run."""
@@ -87,6 +96,7 @@ def run_recorder(endpoint: str, run_id: str, credentials: Path | None, open_sink
     node.start()
     transport.loop.run(until=lambda: node.finished)
     node.close()
+    log_tick_times(RECORDER, node.times.as_dict())
     return node.persisted
 
 

@@ -1,6 +1,7 @@
 """The recorder's place in the lockstep: persists each closed tick to its sinks before the run moves on."""
 from __future__ import annotations
 
+import time
 import uuid
 from dataclasses import replace
 from typing import Callable, Protocol
@@ -10,6 +11,7 @@ from bus.conductor import RECORDER
 from bus.keys import RunKeys
 from bus.messages import Done, Grant
 from bus.node import Fetcher, Replica, own_checkpoint
+from bus.timing import TickTimes
 from bus.transport import Transport
 
 
@@ -46,6 +48,7 @@ class RecordNode:
         self.announced = False
         self.events: list[tuple[str, int, dict]] = []
         self.instance = uuid.uuid4().hex
+        self.times = TickTimes()
 
     def start(self) -> None:
         t = self.transport
@@ -113,15 +116,21 @@ class RecordNode:
                     write_event(kind, tick, tick * sim_ns_per_tick, payload)
 
     def _on_sample(self, keyexpr: str, payload: bytes) -> None:
-        if self.replica.accept(keyexpr, payload) is not None and self.pending is not None:
+        started = time.perf_counter()
+        accepted = self.replica.accept(keyexpr, payload)
+        self.times.add("codec", started)
+        if accepted is not None and self.pending is not None:
             self._try_persist()
 
     def _on_grant(self, payload: bytes) -> None:
+        started = time.perf_counter()
         try:
             grant = Grant.decode(bytes(payload))
         except CodecError:
             self.replica.dropped += 1
             return
+        finally:
+            self.times.add("codec", started)
         if not grant.final:
             self.grants.setdefault(grant.tick, bytes(payload))
         if RECORDER not in grant.due and not (not self.lockstep and grant.prev >= 0):
@@ -133,6 +142,7 @@ class RecordNode:
             if self.last_done is not None and self.last_done.tick == grant.tick:
                 self.transport.put(self.keys.done(RECORDER), self.last_done.encode())
             return
+        self.times.grant_seen()
         self.pending = grant
         self._try_persist()
 
@@ -147,6 +157,7 @@ class RecordNode:
             self.fetcher.schedule()
             return
         self.pending = None
+        now = time.perf_counter()
         writes = [(k, self.replica.payload(k, grant.manifest[k])) for k in sorted(grant.manifest)]
         closed = self.grants[grant.prev]
         sim_ns = Grant.decode(closed).sim_ns
@@ -154,6 +165,7 @@ class RecordNode:
         for sink in self.sinks:
             sink.write_tick(grant.prev, sim_ns, closed, writes, grant.fingerprint)
             sink.flush()
+        now = self.times.add("sink", now)
         self.persisted = grant.prev
         for old in [t for t in self.grants if t < grant.prev]:
             del self.grants[old]
@@ -165,7 +177,11 @@ class RecordNode:
                      "grants": [[t, g] for t, g in sorted(self.grants.items())]}
             done = replace(done, checkpoint=Envelope(grant.tick, RECORDER, grant.tick + 1, state).encode())
         self.last_done = done
-        self.transport.put(self.keys.done(RECORDER), done.encode())
+        encoded = done.encode()
+        now = self.times.add("codec", now)
+        self.transport.put(self.keys.done(RECORDER), encoded)
+        self.times.add("transport", now)
+        self.times.done_sent()
 
     def close(self) -> None:
         """Close every sink with the run's deterministic summary (fingerprint, last tick) and leave."""
