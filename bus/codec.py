@@ -23,6 +23,14 @@ class CodecError(ValueError):
 
 
 def _canonical(value: Any, path: str = "v") -> Any:
+    kind = type(value)  # exact built-in containers first (the common case), the same output as below
+    if kind in _PLAIN:
+        return value
+    if kind is dict and all(type(k) is str for k in value):
+        return {k: (item if type(item) in _PLAIN else _canonical(item, f"{path}.{k}"))
+                for k, item in sorted(value.items())}
+    if kind is list or kind is tuple:
+        return [item if type(item) in _PLAIN else _canonical(item, f"{path}[{i}]") for i, item in enumerate(value)]
     if value is None or isinstance(value, (bool, str, bytes)):
         return value
     if isinstance(value, int):

@@ -354,8 +354,7 @@ class Node:
 
     def _checkpoint(self, done: Done) -> bytes:
         """Everything needed to redo the next tick after a crash, as an envelope (it travels in `done`)."""
-        rng = self.ctx.rng.state()
-        rng["ring"] = np.asarray(rng["ring"], dtype=np.uint32)  # one array instead of 250 msgpack ints
+        rng = self.ctx.rng.packed_state()
         checkpoint = {"tick": done.tick, "impl": self.impl, "state": self.participant.state(), "rng": rng,
                       "seqs": self.seqs, "done": done.encode(),
                       "own": {e: [[s, b] for s, b in sorted(h.items())] for e, h in sorted(self.own.items())}}

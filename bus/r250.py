@@ -236,6 +236,10 @@ class R250:
         ring = self._buf[self._pos:self._pos + RING].tolist()
         return {"format": STATE_FORMAT, "ring": ring, "spare": self._spare}
 
+    def packed_state(self) -> dict:
+        """state() with the ring as one (250,) uint32 array instead of 250 ints (a checkpoint's form)."""
+        return {"format": STATE_FORMAT, "ring": self._buf[self._pos:self._pos + RING].copy(), "spare": self._spare}
+
     def restore(self, state: dict) -> None:
         """Continue from a `state()` value; raises ValueError if it is not one."""
         if not isinstance(state, dict) or state.get("format") != STATE_FORMAT or set(state) != {"format", "ring", "spare"}:

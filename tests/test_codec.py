@@ -56,3 +56,15 @@ def test_peeking_an_envelope_reads_its_header_and_checks_the_rest():
     for bad in (payload[:-3], payload + b"\x00", encode_value({"tick": 1}), b"\xc1"):
         with pytest.raises(CodecError):
             peek_envelope(bad)
+
+
+def test_nested_values_keep_the_bytes_of_the_reference_encoding():
+    """Exact bytes, recorded from the general (isinstance) encoder before the fast path for built-in
+    containers existed: nested maps out of order, tuples, numpy scalars and arrays, a dict subclass."""
+    import collections
+    value = {"z": [1, 2.5, "s", None, True, b"\x00"],
+             "a": ({"y": np.float64(0.1), "x": np.int32(-3)}, [np.arange(3, dtype=np.int16)]),
+             "m": collections.OrderedDict([("q", 1), ("b", (2, 3))]), "n": {"k": {"j": [[], {}]}}, "f": np.bool_(True)}
+    assert encode_value(value).hex() == (
+        "85a1619282a178fda179cb3fb999999999999a91c70d0192a33c69329103000001000200a166c3a16d82a162920203a17101"
+        "a16e81a16b81a16a929080a17a9601cb4004000000000000a173c0c3c40100")

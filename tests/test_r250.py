@@ -267,3 +267,18 @@ def test_stream_seeds_do_not_depend_on_the_process():
     env = dict(os.environ, PYTHONHASHSEED="12345")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout
     assert out.strip() == f"{stream_seed(7, 'world')} {stream_for(7, 'vital').words(4).tolist()}"
+
+
+def test_packed_state_is_state_with_the_ring_as_one_uint32_array():
+    """A checkpoint carries packed_state(): the same words, and the same bytes as converting state()'s list."""
+    from bus.codec import encode_value
+    rng = R250(7)
+    rng.normal_array(333)
+    rng.normal()
+    rng.words(17)
+    plain, packed = rng.state(), rng.packed_state()
+    assert packed["ring"].dtype == np.uint32 and packed["ring"].tolist() == plain["ring"]
+    assert encode_value(packed) == encode_value({**plain, "ring": np.asarray(plain["ring"], dtype=np.uint32)})
+    twin = R250(1)
+    twin.restore({**packed, "ring": [int(w) for w in packed["ring"]]})
+    assert twin.words(300).tolist() == rng.words(300).tolist()
