@@ -1,10 +1,11 @@
-"""A lean MCAP writer for the recorder: one uncompressed chunk per flush, packed in a few calls.
+"""A lean MCAP writer for the recorder: one zstd-compressed chunk per flush, packed in a few calls.
 
 Rare records (header, metadata, attachments, channels, the summary) are written with the `mcap`
 library's record classes; the per-tick path (messages, their chunk and message indexes) is packed
 here with one struct call per message, which makes a per-tick flush cheap. Output follows the MCAP
 spec (chunk CRCs, data section CRC, summary with chunk/attachment/metadata indexes, statistics and
-summary offsets) and is a function of the calls only.
+summary offsets) and is a function of the calls only: chunks are compressed by zstd at the fixed
+CHUNK_ZSTD_LEVEL, one single-threaded frame each (the zstandard version is pinned in constraints.txt).
 """
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import struct
 import zlib
 from typing import BinaryIO
 
+import zstandard
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (Attachment, AttachmentIndex, Channel, ChunkIndex, DataEnd, Footer, Header, Metadata,
@@ -19,7 +21,10 @@ from mcap.records import (Attachment, AttachmentIndex, Channel, ChunkIndex, Data
 
 MAGIC = bytes([137, 77, 67, 65, 80, 48, 13, 10])
 _MESSAGE = struct.Struct("<BQHIQQ")          # opcode, length, channel id, sequence, log time, publish time
-_CHUNK = struct.Struct("<BQQQQII")            # opcode, length, start, end, uncompressed size, crc, len("")
+_CHUNK = struct.Struct("<BQQQQI")             # opcode, length, start, end, uncompressed size, crc
+CHUNK_COMPRESSION = "zstd"
+CHUNK_ZSTD_LEVEL = 1  # fixed, so the same calls give the same bytes (Trinity: 1.87x at levels 1 to 9)
+_COMPRESSION_FIELD = struct.pack("<I", len(CHUNK_COMPRESSION)) + CHUNK_COMPRESSION.encode()
 _RECORDS_LENGTH = struct.Struct("<Q")
 _INDEX_HEAD = struct.Struct("<BQHI")          # opcode, length, channel id, byte length of the entries
 
@@ -46,6 +51,7 @@ class McapStream:
         self._messages = 0
         self._start_ns = 0
         self._end_ns = 0
+        self._compressor = zstandard.ZstdCompressor(level=CHUNK_ZSTD_LEVEL, threads=0)
         self._reset_chunk()
         self._write(MAGIC + _record(Header(profile=profile, library=library)))
 
@@ -107,11 +113,13 @@ class McapStream:
         hand the bytes to the OS."""
         if self._index:
             records = b"".join(self._parts)
+            compressed = self._compressor.compress(records)
             start_ns, end_ns = self._chunk_start_ns, self._chunk_end_ns
-            head = _CHUNK.pack(Opcode.CHUNK, 8 * 3 + 4 + 4 + 8 + len(records), start_ns, end_ns, len(records),
-                               zlib.crc32(records), 0) + _RECORDS_LENGTH.pack(len(records))
+            head = (_CHUNK.pack(Opcode.CHUNK, 8 * 3 + 4 + len(_COMPRESSION_FIELD) + 8 + len(compressed), start_ns,
+                                end_ns, len(records), zlib.crc32(records))
+                    + _COMPRESSION_FIELD + _RECORDS_LENGTH.pack(len(compressed)))
             chunk_offset = self._offset
-            chunk_length = len(head) + len(records)
+            chunk_length = len(head) + len(compressed)
             indexes, offsets, position = [], {}, chunk_offset + chunk_length
             for channel_id, flat in self._index.items():
                 entries = struct.pack(f"<{len(flat)}Q", *flat)
@@ -120,11 +128,11 @@ class McapStream:
                 indexes.append(record)
                 position += len(record)
             index_bytes = b"".join(indexes)
-            self._write(head + records + index_bytes)
+            self._write(head + compressed + index_bytes)
             self._chunk_indexes.append(ChunkIndex(
                 message_start_time=start_ns, message_end_time=end_ns, chunk_start_offset=chunk_offset,
                 chunk_length=chunk_length, message_index_offsets=offsets, message_index_length=len(index_bytes),
-                compression="", compressed_size=len(records), uncompressed_size=len(records)))
+                compression=CHUNK_COMPRESSION, compressed_size=len(compressed), uncompressed_size=len(records)))
             self._reset_chunk()
         self._handle.flush()
 

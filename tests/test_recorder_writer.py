@@ -8,10 +8,12 @@ import json
 import socket
 import struct
 import time
+import zlib
 from io import BytesIO
 from pathlib import Path
 
 import pytest
+import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.reader import NonSeekingReader, make_reader
@@ -52,6 +54,18 @@ def test_equal_calls_give_byte_identical_files(tmp_path, scenario):
     assert sidecar["started_utc"][:19].encode() not in first.read_bytes()
 
 
+def test_chunks_are_zstd_and_smaller_than_their_records(tmp_path, scenario):
+    """Compressed chunks at a fixed level: the file is smaller than its uncompressed records, and two
+    recordings of the same calls are the same bytes (test above)."""
+    path = record(tmp_path / "a", scenario, count=20)
+    with open(path, "rb") as handle:
+        summary = make_reader(handle).get_summary()
+    assert {index.compression for index in summary.chunk_indexes} == {"zstd"}
+    packed = sum(index.compressed_size for index in summary.chunk_indexes)
+    plain = sum(index.uncompressed_size for index in summary.chunk_indexes)
+    assert packed < 0.95 * plain  # synthetic random floats: about 0.85; a Trinity run: about 0.55
+
+
 def test_a_different_tick_changes_the_bytes(tmp_path, scenario):
     first = record(tmp_path / "a", scenario, count=30)
     second = record(tmp_path / "b", scenario, count=31)
@@ -87,12 +101,16 @@ def test_file_passes_mcap_reader_with_crc_validation(tmp_path, scenario):
     data = path.read_bytes()
     for index in summary.chunk_indexes:  # every message index points at its messages inside the chunk
         chunk = Chunk.read(ReadDataStream(BytesIO(data[index.chunk_start_offset + 9:])))
+        assert chunk.compression == index.compression == "zstd" and len(chunk.data) == index.compressed_size
+        records = zstandard.ZstdDecompressor().decompress(chunk.data)
+        assert len(records) == chunk.uncompressed_size == index.uncompressed_size
+        assert zlib.crc32(records) == chunk.uncompressed_crc
         for channel_id, offset in index.message_index_offsets.items():
             assert data[offset] == Opcode.MESSAGE_INDEX
             entries = MessageIndex.read(ReadDataStream(BytesIO(data[offset + 9:]))).records
             for log_time, position in entries:
-                message = Message.read(ReadDataStream(BytesIO(chunk.data[position + 9:])),
-                                       struct.unpack("<Q", chunk.data[position + 1:position + 9])[0])
+                message = Message.read(ReadDataStream(BytesIO(records[position + 9:])),
+                                       struct.unpack("<Q", records[position + 1:position + 9])[0])
                 assert (message.channel_id, message.log_time) == (channel_id, log_time)
     with open(path, "rb") as handle:  # the streaming reader also checks the data section CRC
         assert sum(1 for _ in NonSeekingReader(handle, validate_crcs=True).iter_messages()) == len(messages)
