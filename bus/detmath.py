@@ -92,6 +92,21 @@ def _result(array: np.ndarray, scalar: bool) -> np.ndarray | float:
     return float(array) if scalar else array
 
 
+BLOCK = 4096  # elements per pass: the temporaries of one pass stay in the CPU's cache
+
+
+def _blockwise(kernel, *arrays: np.ndarray) -> np.ndarray:
+    """kernel(*arrays) computed BLOCK elements at a time (arrays of one shape); elementwise, so the
+    same bits as one pass over everything."""
+    if arrays[0].size <= BLOCK:
+        return kernel(*arrays)
+    flats = [a.reshape(-1) for a in arrays]
+    out = np.empty(flats[0].shape, dtype=np.float64)
+    for start in range(0, out.size, BLOCK):
+        out[start:start + BLOCK] = kernel(*(f[start:start + BLOCK] for f in flats))
+    return out.reshape(arrays[0].shape)
+
+
 def _pow2(k: np.ndarray) -> np.ndarray:
     """2.0**k as float64 for integer k in [-1022, 1023], built from the exponent bits (exact)."""
     return ((k + 1023) << 52).view(np.float64)
@@ -101,20 +116,24 @@ def exp(x: Any) -> np.ndarray | float:
     """e**x, elementwise, below 1 ulp; exp(-inf) = 0, exp(inf) = inf, exp(nan) = nan."""
     a, scalar = _as_float64(x)
     with np.errstate(all="ignore"):
-        inside = (a >= _EXP_UNDERFLOW) & (a <= _EXP_OVERFLOW)
-        xs = np.where(inside, a, 0.0)
-        k = np.floor(xs * _INV_LN2 + 0.5)
-        hi = xs - k * _LN2_HI
-        lo = k * _LN2_LO
-        r = hi - lo
-        t = r * r
-        c = r - t * (_P1 + t * (_P2 + t * (_P3 + t * (_P4 + t * _P5))))
-        y = 1.0 - ((lo - (r * c) / (2.0 - c)) - hi)
-        ki = k.astype(np.int64)
-        k1 = ki >> 1
-        out = (y * _pow2(k1)) * _pow2(ki - k1)
-        out = np.where(inside, out, np.where(a > _EXP_OVERFLOW, _INF, np.where(a < _EXP_UNDERFLOW, 0.0, _NAN)))
-    return _result(out, scalar)
+        return _result(_blockwise(_exp, a), scalar)
+
+
+def _exp(a: np.ndarray) -> np.ndarray:
+    inside = (a >= _EXP_UNDERFLOW) & (a <= _EXP_OVERFLOW)
+    xs = np.where(inside, a, 0.0)
+    k = np.floor(xs * _INV_LN2 + 0.5)
+    hi = xs - k * _LN2_HI
+    lo = k * _LN2_LO
+    r = hi - lo
+    t = r * r
+    c = r - t * (_P1 + t * (_P2 + t * (_P3 + t * (_P4 + t * _P5))))
+    y = 1.0 - ((lo - (r * c) / (2.0 - c)) - hi)
+    ki = k.astype(np.int64)
+    k1 = ki >> 1
+    out = (y * _pow2(k1)) * _pow2(ki - k1)
+    out = np.where(inside, out, np.where(a > _EXP_OVERFLOW, _INF, np.where(a < _EXP_UNDERFLOW, 0.0, _NAN)))
+    return out
 
 
 def _log_float(x: float) -> float:
@@ -153,32 +172,42 @@ def log(x: Any) -> np.ndarray | float:
         return _log_float(float(x))
     a, scalar = _as_float64(x)
     with np.errstate(all="ignore"):
-        ok = (a > 0.0) & (a < _INF)
-        xs = np.where(ok, a, 1.0)
-        subnormal = xs < _MIN_NORMAL
+        return _result(_blockwise(_log, a), scalar)
+
+
+def _log(a: np.ndarray) -> np.ndarray:
+    ok = (a > 0.0) & (a < _INF)
+    every_ok = bool(ok.all())  # the selections below are skipped where they would change nothing
+    xs = a if every_ok else np.where(ok, a, 1.0)
+    subnormal = xs < _MIN_NORMAL
+    any_subnormal = bool(subnormal.any())
+    if any_subnormal:
         xs = np.where(subnormal, xs * _TWO54, xs)
-        bits = xs.view(np.int64)
-        hx = bits >> 32
-        lx = bits & 0xFFFFFFFF
-        k = (hx >> 20) - 1023 - np.where(subnormal, 54, 0)
-        hx = hx & 0x000FFFFF
-        i = (hx + 0x95F64) & 0x100000
-        k = k + (i >> 20)
-        f = (((hx | (i ^ 0x3FF00000)) << 32) | lx).view(np.float64) - 1.0  # x / 2**k - 1, in [-0.29, 0.42)
-        dk = k.astype(np.float64)
-        s = f / (2.0 + f)
-        z = s * s
-        w = z * z
-        t1 = w * (_LG2 + w * (_LG4 + w * _LG6))
-        t2 = z * (_LG1 + w * (_LG3 + w * (_LG5 + w * _LG7)))
-        big_r = t2 + t1
-        hfsq = 0.5 * f * f
-        use_hfsq = ((hx - 0x6147A) | (0x6B851 - hx)) > 0
-        with_hfsq = dk * _LN2_HI - ((hfsq - (s * (hfsq + big_r) + dk * _LN2_LO)) - f)
-        without = dk * _LN2_HI - ((s * (f - big_r) - dk * _LN2_LO) - f)
-        out = np.where(use_hfsq, with_hfsq, without)
+    bits = xs.view(np.int64)
+    hx = bits >> 32
+    lx = bits & 0xFFFFFFFF
+    k = (hx >> 20) - 1023
+    if any_subnormal:
+        k = k - np.where(subnormal, 54, 0)
+    hx = hx & 0x000FFFFF
+    i = (hx + 0x95F64) & 0x100000
+    k = k + (i >> 20)
+    f = (((hx | (i ^ 0x3FF00000)) << 32) | lx).view(np.float64) - 1.0  # x / 2**k - 1, in [-0.29, 0.42)
+    dk = k.astype(np.float64)
+    s = f / (2.0 + f)
+    z = s * s
+    w = z * z
+    t1 = w * (_LG2 + w * (_LG4 + w * _LG6))
+    t2 = z * (_LG1 + w * (_LG3 + w * (_LG5 + w * _LG7)))
+    big_r = t2 + t1
+    hfsq = 0.5 * f * f
+    use_hfsq = ((hx - 0x6147A) | (0x6B851 - hx)) > 0
+    with_hfsq = dk * _LN2_HI - ((hfsq - (s * (hfsq + big_r) + dk * _LN2_LO)) - f)
+    without = dk * _LN2_HI - ((s * (f - big_r) - dk * _LN2_LO) - f)
+    out = np.where(use_hfsq, with_hfsq, without)
+    if not every_ok:
         out = np.where(ok, out, np.where(a == 0.0, -_INF, np.where(a == _INF, _INF, _NAN)))
-    return _result(out, scalar)
+    return out
 
 
 def _atan_nonneg(t: np.ndarray) -> np.ndarray:
@@ -212,38 +241,42 @@ def atan2(y: Any, x: Any) -> np.ndarray | float:
     xa, x_scalar = _as_float64(x)
     ya, xa = (np.array(v, order="C") for v in np.broadcast_arrays(ya, xa))
     with np.errstate(all="ignore"):
-        y_neg = np.signbit(ya)
-        x_neg = np.signbit(xa)
-        y_zero = ya == 0.0
-        x_zero = xa == 0.0
-        y_inf = np.isinf(ya)
-        x_inf = np.isinf(xa)
-        nan = np.isnan(ya) | np.isnan(xa)
+        return _result(_blockwise(_atan2, ya, xa), y_scalar and x_scalar)
 
-        regular = ~(y_zero | x_zero | y_inf | x_inf | nan)
-        yr = np.where(regular, ya, 1.0)
-        xr = np.where(regular, xa, 1.0)
-        iy = (yr.view(np.int64) >> 32) & 0x7FFFFFFF
-        ix = (xr.view(np.int64) >> 32) & 0x7FFFFFFF
-        k = (iy - ix) >> 20
-        z = _atan_nonneg(np.abs(yr / xr))
-        z = np.where(x_neg & (k < -60), 0.0, z)
-        general = np.where(
-            x_neg,
-            np.where(y_neg, (z - _PI_LO) - _PI, _PI - (z - _PI_LO)),
-            np.where(y_neg, -z, z),
-        )
-        half_pi = np.where(y_neg, -_PI_O_2, _PI_O_2)
-        general = np.where(k > 60, half_pi, general)  # |y/x| > 2**60: pi/2 rounded, on either side of x
 
-        out = np.where(y_inf, half_pi, general)
-        both_inf = np.where(x_neg, 3.0 * _PI_O_4, _PI_O_4)
-        x_inf_finite_y = np.where(x_neg, _PI, 0.0)
-        out = np.where(x_inf, np.where(y_neg, -1.0, 1.0) * np.where(y_inf, both_inf, x_inf_finite_y), out)
-        out = np.where(x_zero, half_pi, out)
-        out = np.where(y_zero, np.where(x_neg, np.where(y_neg, -_PI, _PI), ya), out)
-        out = np.where(nan, _NAN, out)
-    return _result(out, y_scalar and x_scalar)
+def _atan2(ya: np.ndarray, xa: np.ndarray) -> np.ndarray:
+    y_neg = np.signbit(ya)
+    x_neg = np.signbit(xa)
+    y_zero = ya == 0.0
+    x_zero = xa == 0.0
+    y_inf = np.isinf(ya)
+    x_inf = np.isinf(xa)
+    nan = np.isnan(ya) | np.isnan(xa)
+
+    regular = ~(y_zero | x_zero | y_inf | x_inf | nan)
+    yr = np.where(regular, ya, 1.0)
+    xr = np.where(regular, xa, 1.0)
+    iy = (yr.view(np.int64) >> 32) & 0x7FFFFFFF
+    ix = (xr.view(np.int64) >> 32) & 0x7FFFFFFF
+    k = (iy - ix) >> 20
+    z = _atan_nonneg(np.abs(yr / xr))
+    z = np.where(x_neg & (k < -60), 0.0, z)
+    general = np.where(
+        x_neg,
+        np.where(y_neg, (z - _PI_LO) - _PI, _PI - (z - _PI_LO)),
+        np.where(y_neg, -z, z),
+    )
+    half_pi = np.where(y_neg, -_PI_O_2, _PI_O_2)
+    general = np.where(k > 60, half_pi, general)  # |y/x| > 2**60: pi/2 rounded, on either side of x
+
+    out = np.where(y_inf, half_pi, general)
+    both_inf = np.where(x_neg, 3.0 * _PI_O_4, _PI_O_4)
+    x_inf_finite_y = np.where(x_neg, _PI, 0.0)
+    out = np.where(x_inf, np.where(y_neg, -1.0, 1.0) * np.where(y_inf, both_inf, x_inf_finite_y), out)
+    out = np.where(x_zero, half_pi, out)
+    out = np.where(y_zero, np.where(x_neg, np.where(y_neg, -_PI, _PI), ya), out)
+    out = np.where(nan, _NAN, out)
+    return out
 
 
 def _high_word(x: np.ndarray) -> np.ndarray:
@@ -260,6 +293,9 @@ def _rem_pio2(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     r1 = x - fn * _PIO2_1
     w1 = fn * _PIO2_1T
     y1_0 = r1 - w1
+    second = (j - (_high_word(y1_0) >> 20)) > 16
+    if not second.any():  # no element needs the second refinement: the selection below would pick r1
+        return fn.astype(np.int64), y1_0, (r1 - y1_0) - w1
     w2 = fn * _PIO2_2
     r2 = r1 - w2
     w2 = fn * _PIO2_2T - ((r1 - r2) - w2)
@@ -268,7 +304,6 @@ def _rem_pio2(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     r3 = r2 - w3
     w3 = fn * _PIO2_3T - ((r2 - r3) - w3)
     y3_0 = r3 - w3
-    second = (j - (_high_word(y1_0) >> 20)) > 16
     third = second & ((j - (_high_word(y2_0) >> 20)) > 49)
     r = np.where(third, r3, np.where(second, r2, r1))
     w = np.where(third, w3, np.where(second, w2, w1))
@@ -298,23 +333,37 @@ def _kernel_cos(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 def _sin_cos(x: Any, want_sin: bool) -> np.ndarray | float:
     a, scalar = _as_float64(x)
     with np.errstate(all="ignore"):
-        finite = np.isfinite(a)
-        xs = np.where(finite, a, 0.0)
-        xs = np.where(_high_word(xs) < _MEDIUM_BOUND, xs, np.fmod(xs, _TWO_PI))
-        small = _high_word(xs) <= _PI_O_4_BOUND
-        n, y0, y1 = _rem_pio2(xs)
-        n = np.where(small, 0, n) & 3
-        y0 = np.where(small, xs, y0)
-        y1 = np.where(small, 0.0, y1)
-        sin_part = _kernel_sin(y0, y1, ~small)
-        cos_part = _kernel_cos(y0, y1)
-        if want_sin:
-            out = np.choose(n, [sin_part, cos_part, -sin_part, -cos_part])
-            out = np.where(np.abs(xs) < 2.0**-26, xs, out)  # sin(x) = x, keeps the sign of zero
-        else:
-            out = np.choose(n, [cos_part, -sin_part, -cos_part, sin_part])
-        out = np.where(finite, out, _NAN)
-    return _result(out, scalar)
+        return _result(_blockwise(_sin_block if want_sin else _cos_block, a), scalar)
+
+
+def _sin_block(a: np.ndarray) -> np.ndarray:
+    return _sin_cos_block(a, True)
+
+
+def _cos_block(a: np.ndarray) -> np.ndarray:
+    return _sin_cos_block(a, False)
+
+
+def _sin_cos_block(a: np.ndarray, want_sin: bool) -> np.ndarray:
+    finite = np.isfinite(a)
+    xs = np.where(finite, a, 0.0)
+    medium = _high_word(xs) < _MEDIUM_BOUND
+    if not medium.all():  # fmod only where needed: the other elements are kept as they are
+        xs = np.where(medium, xs, np.fmod(xs, _TWO_PI))
+    small = _high_word(xs) <= _PI_O_4_BOUND
+    n, y0, y1 = _rem_pio2(xs)
+    n = np.where(small, 0, n) & 3
+    y0 = np.where(small, xs, y0)
+    y1 = np.where(small, 0.0, y1)
+    sin_part = _kernel_sin(y0, y1, ~small)
+    cos_part = _kernel_cos(y0, y1)
+    if want_sin:
+        out = np.choose(n, [sin_part, cos_part, -sin_part, -cos_part])
+        out = np.where(np.abs(xs) < 2.0**-26, xs, out)  # sin(x) = x, keeps the sign of zero
+    else:
+        out = np.choose(n, [cos_part, -sin_part, -cos_part, sin_part])
+    out = np.where(finite, out, _NAN)
+    return out
 
 
 def sin(x: Any) -> np.ndarray | float:

@@ -50,6 +50,7 @@ WARMUP_WORDS = 1000
 STATE_FORMAT = "r250/1"
 
 _CHUNK = 1024  # words generated ahead for scalar draws
+_LONGEST_SLICE = 1 << 16  # _extend stops doubling its lags here (slices of 103 * 2**k words)
 _LCG_A = 16807
 _LCG_M = 2**31 - 1
 _MASK32 = 0xFFFFFFFF
@@ -83,21 +84,33 @@ def seed_ring(seed: int) -> list[int]:
 
 
 def _extend(ring: np.ndarray, n: int) -> np.ndarray:
-    """The 250 ring words (oldest first) followed by the next n words: uint32 (250 + n,)."""
+    """The 250 ring words (oldest first) followed by the next n words: uint32 (250 + n,).
+
+    x[k] = x[k-250] ^ x[k-103] also gives x[k] = x[k-500] ^ x[k-206] once k >= 500 (expand both terms
+    once: the cross terms x[k-353] cancel), and so on with both lags doubled: the same words, computed
+    in slices of 103, 206, 412, ... words instead of always 103.
+    """
     out = np.empty(RING + n, dtype=np.uint32)
     out[:RING] = ring
-    for start in range(RING, RING + n, LAG):
-        m = min(LAG, RING + n - start)
-        np.bitwise_xor(out[start - RING:start - RING + m], out[start - LAG:start - LAG + m],
+    start, end, short, long = RING, RING + n, LAG, RING
+    while start < end:
+        m = min(short, end - start)
+        np.bitwise_xor(out[start - long:start - long + m], out[start - short:start - short + m],
                        out=out[start:start + m])
+        start += m
+        if start >= 2 * long and short < _LONGEST_SLICE:
+            short, long = 2 * short, 2 * long
     return out
 
 
 def _uniform53(words: np.ndarray) -> np.ndarray:
-    """Pairs of words (2n,) -> float64 (n,) in [0, 1) with 53 random bits."""
-    a = (words[0::2] >> np.uint32(5)).astype(np.float64)
-    b = (words[1::2] >> np.uint32(6)).astype(np.float64)
-    return (a * _TWO26 + b) / _TWO53
+    """Pairs of words (2n,) -> float64 (n,) in [0, 1) with 53 random bits: ((w0 >> 5) * 2**26 + (w1 >> 6)) / 2**53.
+
+    The 53-bit integer is built in uint64 (each pair read as one little-endian word) and converted
+    once; it is below 2**53, so the float is exactly the one the float formula gives."""
+    pairs = np.ascontiguousarray(words, dtype="<u4").view("<u8")
+    mantissa = (((pairs & np.uint64(_MASK32)) >> np.uint64(5)) << np.uint64(26)) | (pairs >> np.uint64(38))
+    return mantissa.astype(np.float64) / _TWO53
 
 
 def _polar_pairs(u: np.ndarray) -> np.ndarray:

@@ -12,7 +12,7 @@ from pathlib import Path
 from bus.errors import ScenarioError, SimulationError
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
-BENCHES = ("stack", "clock", "world", "localizer", "recorder", "r250")
+BENCHES = ("stack", "clock", "world", "localizer", "recorder", "r250", "detmath")
 
 
 def _scenario(args) -> "Scenario":  # noqa: F821 - imported lazily to keep `simrob --help` fast

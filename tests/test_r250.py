@@ -282,3 +282,14 @@ def test_packed_state_is_state_with_the_ring_as_one_uint32_array():
     twin = R250(1)
     twin.restore({**packed, "ring": [int(w) for w in packed["ring"]]})
     assert twin.words(300).tolist() == rng.words(300).tolist()
+
+
+def test_bulk_words_follow_the_recurrence_across_every_doubling_of_the_lags():
+    """_extend computes long runs with doubled lags; each word must still be x[k-250] ^ x[k-103]."""
+    from bus.r250 import _extend, _uniform53, seed_ring
+    ring = np.asarray(seed_ring(11), dtype=np.uint32)
+    words = _extend(ring, 30_000).tolist()  # past 500, 1000, ..., 16000: five doublings
+    assert all(words[k] == words[k - 250] ^ words[k - 103] for k in range(250, len(words)))
+    pairs = np.asarray(words[:2000], dtype=np.uint32)
+    floats = [((a >> 5) * 67108864.0 + (b >> 6)) / 9007199254740992.0 for a, b in zip(words[:2000:2], words[1:2000:2])]
+    assert _uniform53(pairs).tolist() == floats
