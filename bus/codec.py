@@ -16,6 +16,7 @@ import numpy as np
 NDARRAY_EXT = 1
 _ALLOWED_KINDS = "biufc"  # bool, int, uint, float, complex
 _PLAIN = frozenset({int, float, str, bool, bytes, type(None)})
+_STR_ONLY = frozenset({str})
 
 
 class CodecError(ValueError):
@@ -26,7 +27,7 @@ def _canonical(value: Any, path: str = "v") -> Any:
     kind = type(value)  # exact built-in containers first (the common case), the same output as below
     if kind in _PLAIN:
         return value
-    if kind is dict and all(type(k) is str for k in value):
+    if kind is dict and set(map(type, value)) <= _STR_ONLY:
         return {k: (item if type(item) in _PLAIN else _canonical(item, f"{path}.{k}"))
                 for k, item in sorted(value.items())}
     if kind is list or kind is tuple:
