@@ -13,6 +13,7 @@ or scalars (returned as Python floats).
 """
 from __future__ import annotations
 
+import math
 import struct
 from typing import Any
 
@@ -330,7 +331,61 @@ def _kernel_cos(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return w + (((1.0 - w) - hz) + (z * r - x * y))
 
 
+def _high_word_float(x: float) -> int:
+    """Bits 62..32 of one float64 (its high word without the sign)."""
+    return (struct.unpack("<q", struct.pack("<d", x))[0] >> 32) & 0x7FFFFFFF
+
+
+def _sin_cos_float(x: float, want_sin: bool) -> float:
+    """sin or cos of one float in plain Python floats: the operations of the array path in the same
+    order (only the branch each element takes), so the same bits without numpy's per-call overhead."""
+    if not -_INF < x < _INF:
+        return _NAN
+    if _high_word_float(x) >= _MEDIUM_BOUND:
+        x = math.fmod(x, _TWO_PI)
+    high = _high_word_float(x)
+    if high <= _PI_O_4_BOUND:
+        n, y0, y1, tail = 0, x, 0.0, False
+    else:
+        fn = float(round(x * _INV_PIO2))  # round half to even, as np.rint
+        j = high >> 20
+        r = x - fn * _PIO2_1
+        w = fn * _PIO2_1T
+        y0 = r - w
+        if (j - (_high_word_float(y0) >> 20)) > 16:
+            r1 = r
+            w = fn * _PIO2_2
+            r = r1 - w
+            w = fn * _PIO2_2T - ((r1 - r) - w)
+            y0 = r - w
+            if (j - (_high_word_float(y0) >> 20)) > 49:
+                r2 = r
+                w = fn * _PIO2_3
+                r = r2 - w
+                w = fn * _PIO2_3T - ((r2 - r) - w)
+                y0 = r - w
+        n, y1, tail = int(fn) & 3, (r - y0) - w, True
+    z = y0 * y0
+    w = z * z
+    if n in ((0, 2) if want_sin else (1, 3)):
+        r = _S[1] + z * (_S[2] + z * _S[3]) + z * w * (_S[4] + z * _S[5])
+        v = z * y0
+        part = y0 - ((z * (0.5 * y1 - v * r) - y1) - v * _S[0]) if tail else y0 + v * (_S[0] + z * r)
+    else:
+        r = z * (_C[0] + z * (_C[1] + z * _C[2])) + w * w * (_C[3] + z * (_C[4] + z * _C[5]))
+        hz = 0.5 * z
+        w = 1.0 - hz
+        part = w + (((1.0 - w) - hz) + (z * r - y0 * y1))
+    if want_sin:
+        if abs(x) < 2.0**-26:
+            return x
+        return part if n < 2 else -part
+    return part if n in (0, 3) else -part
+
+
 def _sin_cos(x: Any, want_sin: bool) -> np.ndarray | float:
+    if isinstance(x, (float, int)) and not isinstance(x, bool):
+        return _sin_cos_float(float(x), want_sin)
     a, scalar = _as_float64(x)
     with np.errstate(all="ignore"):
         return _result(_blockwise(_sin_block if want_sin else _cos_block, a), scalar)

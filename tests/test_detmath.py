@@ -207,6 +207,20 @@ def test_scalar_log_path_equals_the_array_path():
     assert np.array_equal(ordered(scalar), ordered(detmath.log(x)))
 
 
+def test_scalar_sin_and_cos_paths_equal_the_array_path():
+    """One float goes through plain Python floats (the branch it takes only): the same bits as the array
+    path, for ordinary angles, angles past the fmod bound, near multiples of pi/2 (the second and third
+    refinements of the reduction), tiny angles and the special values."""
+    u = draws(31, 60_000, 0.0, 1.0)
+    near_half_pi = np.round(-2000.0 + 4000.0 * u[:20_000]) * (math.pi / 2)
+    x = np.concatenate([-10.0 + 20.0 * u[20_000:40_000], -1e7 + 2e7 * u[40_000:50_000], near_half_pi,
+                        1e-9 * u[50_000:] - 5e-10, np.array(SPECIALS)])
+    for fn in (detmath.sin, detmath.cos):
+        scalar = np.array([fn(v) for v in x.tolist()])
+        assert np.array_equal(ordered(scalar), ordered(fn(x)), equal_nan=True), fn.__name__
+        assert isinstance(fn(1.0), float) and isinstance(fn(2), float)
+
+
 DISPATCH_PROBE = r"""
 import hashlib, json
 import numpy as np
@@ -229,6 +243,8 @@ out = {
     "detmath.sin": h(detmath.sin(1e3 * y)), "detmath.cos": h(detmath.cos(1e3 * y)),
     "R250.normal_array": h(rng.normal_array(200_001)), "R250.uniform_array": h(rng.uniform_array(1000)),
     "R250.normal": h([rng.normal(0.5, 2.0) for _ in range(1001)]),
+    "detmath.sin scalar": h([detmath.sin(v) for v in (1e3 * y[:3000]).tolist()]),
+    "detmath.cos scalar": h([detmath.cos(v) for v in (1e3 * y[:3000]).tolist()]),
 }
 with np.errstate(all="ignore"):
     observed = {"np.exp": h(np.exp(e)), "np.log": h(np.log(p)), "np.arctan2": h(np.arctan2(y, x)),
