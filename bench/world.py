@@ -93,12 +93,36 @@ def measure(name: str, n_rays: int, n_baseline: int) -> dict:
             "same_hits_as_baseline": agree, "max_distance_difference_m": max_diff}
 
 
+def step_rate(name: str, steps: int) -> dict:
+    """World participant steps per second on a scenario's world (its sonars, the driver's first command held),
+    beside one Embree cast of the same rays per step (what a step cannot go below)."""
+    from bus.assembly import make_participant
+    from bus.participant import Entry, Snapshot
+    from scenarios.loader import load_scenario
+    scenario = load_scenario(name)
+    participant, ctx = make_participant(scenario, scenario.role("world"))
+    participant.setup(ctx)
+    command = {"v_mps": 0.05, "steer_rad": 0.1}
+    entries = {key: Entry(command, 0, 1) for key in participant.reads if key.endswith("/command")}
+
+    def run() -> None:
+        for tick in range(steps):
+            participant.step(tick, Snapshot("world", tick, frozenset(participant.reads), entries, ()))
+    step_s = _best_seconds(run, min_s=0.5) / steps
+    env, origins, directions = _rays(name, getattr(participant, "ray_count", 80), R250(2002))
+    env.cast(origins, directions)
+    cast_s = _best_seconds(lambda: env.cast(origins, directions))
+    return {"world": name, "steps_per_s": 1.0 / step_s, "rays_per_step": origins.shape[0],
+            "cast_only_per_s": 1.0 / cast_s, "step_over_cast": cast_s / step_s}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="simrob bench world", description=__doc__)
     parser.add_argument("--json", action="store_true", help="print the numbers as one JSON object on the last line")
     parser.add_argument("--rays", type=int, default=40_000, help="rays per batch (default 40000)")
     parser.add_argument("--baseline-rays", type=int, default=2_000, help="rays for the pure-Python caster")
     parser.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
+    parser.add_argument("--steps", type=int, default=200, help="world steps per timing of the step rate")
     args = parser.parse_args(argv)
     if not args.all_cores and hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
@@ -108,8 +132,12 @@ def main(argv: list[str] | None = None) -> int:
               f"(Embree alone {r['embree_only_rays_per_s'] / 1e6:.2f} M), pure-Python ray_triangle "
               f"{r['baseline_rays_per_s'] / 1e3:.1f} k rays/s: x{r['ratio']:.0f}; same hits: {r['same_hits_as_baseline']}, "
               f"max distance difference {r['max_distance_difference_m']:.1e} m")
+    steps = [step_rate(name, args.steps) for name in ("trinity",)]
+    for r in steps:
+        print(f"{r['world']:>8}: {r['steps_per_s']:.0f} world steps/s; one cast of its {r['rays_per_step']} rays "
+              f"alone {r['cast_only_per_s']:.0f}/s (step/cast {r['step_over_cast']:.2f}x)")
     if args.json:
-        print(json.dumps({"bench": "world", "one_core": not args.all_cores, "results": results}))
+        print(json.dumps({"bench": "world", "one_core": not args.all_cores, "results": results, "steps": steps}))
     return 0
 
 

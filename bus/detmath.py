@@ -94,6 +94,12 @@ def _result(array: np.ndarray, scalar: bool) -> np.ndarray | float:
 
 
 BLOCK = 4096  # elements per pass: the temporaries of one pass stay in the CPU's cache
+FEW = 16  # arrays up to this size go element by element through the plain-float path (same bits, faster)
+
+
+def _each(scalar_fn, a: np.ndarray, *args) -> np.ndarray:
+    """scalar_fn applied to every element of a small array: float64 of a's shape."""
+    return np.array([scalar_fn(v, *args) for v in a.reshape(-1).tolist()], dtype=np.float64).reshape(a.shape)
 
 
 def _blockwise(kernel, *arrays: np.ndarray) -> np.ndarray:
@@ -172,6 +178,8 @@ def log(x: Any) -> np.ndarray | float:
     if isinstance(x, (float, int)) and not isinstance(x, bool):
         return _log_float(float(x))
     a, scalar = _as_float64(x)
+    if a.size <= FEW:
+        return _result(_each(_log_float, a), scalar)
     with np.errstate(all="ignore"):
         return _result(_blockwise(_log, a), scalar)
 
@@ -387,6 +395,8 @@ def _sin_cos(x: Any, want_sin: bool) -> np.ndarray | float:
     if isinstance(x, (float, int)) and not isinstance(x, bool):
         return _sin_cos_float(float(x), want_sin)
     a, scalar = _as_float64(x)
+    if a.size <= FEW:
+        return _result(_each(_sin_cos_float, a, want_sin), scalar)
     with np.errstate(all="ignore"):
         return _result(_blockwise(_sin_block if want_sin else _cos_block, a), scalar)
 
