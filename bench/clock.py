@@ -2,6 +2,9 @@
 
 All three numbers come from the same run on the same machine, so their ratios mean something even when
 the machine is loaded: the framework over Zenoh against the bare barrier is the figure of merit.
+`--sweep` adds how the cost grows: ticks/s against 1, 2, 4, 8 and 16 participants, each beside a bare
+barrier of as many answering processes measured just before it; `--participants` the in-process
+ticks/s against idle participants. `--png PATH` draws them (bench.figures).
 """
 from __future__ import annotations
 
@@ -18,6 +21,7 @@ from pathlib import Path
 from bus.participant import Participant
 
 ROLES = 7
+SWEEP = (1, 2, 4, 8, 16)
 
 
 class Idle(Participant):
@@ -26,11 +30,11 @@ class Idle(Participant):
     period = 1
 
 
-def _idle_scenario(folder: Path, ticks: int, roles: int = ROLES):
+def _idle_scenario(folder: Path, ticks: int, participants: int = ROLES):
     from scenarios.loader import load_scenario
-    tables = "".join(f'[roles.idle{i}]\nimpl = "bench.clock:Idle"\n' for i in range(roles))
-    path = folder / f"idle{roles}.toml"
-    path.write_text(f'[run]\nname = "idle"\nseed = 1\ndt_s = 0.05\nticks = {ticks}\n{tables}')
+    roles = "".join(f'[roles.idle{i}]\nimpl = "bench.clock:Idle"\n' for i in range(participants))
+    path = folder / f"idle{participants}.toml"
+    path.write_text(f'[run]\nname = "idle"\nseed = 1\ndt_s = 0.05\nticks = {ticks}\n{roles}')
     return load_scenario(path)
 
 
@@ -64,8 +68,19 @@ def framework_inproc(scenario) -> float:
 def framework_zenoh(scenario, folder: Path) -> float:
     from bus.launcher import run_zenoh
     rate = _Rate()
-    run_zenoh(scenario, folder / "run", "bench-clock", record=False, on_tick=rate)
+    run_zenoh(scenario, folder / f"run{len(scenario.role_names)}", "bench-clock", record=False, on_tick=rate)
     return rate.ticks_per_s
+
+
+def sweep(folder: Path, ticks: int, counts: tuple[int, ...] = SWEEP) -> list[dict]:
+    """Ticks/s of the framework over Zenoh and of a bare barrier, for each number of participants."""
+    rows = []
+    for count in counts:
+        bare = bare_barrier(ticks, count)
+        framework = framework_zenoh(_idle_scenario(folder, ticks, count), folder)
+        rows.append({"participants": count, "bare_barrier_ticks_per_s": bare, "zenoh_ticks_per_s": framework,
+                     "zenoh_over_bare": framework / bare})
+    return rows
 
 
 def _bare_client(endpoint: str, index: int) -> None:
@@ -83,8 +98,8 @@ def _bare_client(endpoint: str, index: int) -> None:
     session.close()
 
 
-def bare_barrier(ticks: int) -> float:
-    """One granting process (here) and ROLES answering processes through a plain router (no ACL)."""
+def bare_barrier(ticks: int, participants: int = ROLES) -> float:
+    """One granting process (here) and `participants` answering processes through a plain router (no ACL)."""
     import zenoh
     from bus.acl import client_config
     from bus.process import free_port, wait_for_port
@@ -95,14 +110,14 @@ def bare_barrier(ticks: int) -> float:
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}}})))
     wait_for_port("127.0.0.1", port, 10)
     clients = [subprocess.Popen([sys.executable, "-m", "bench.clock", "--bare-client", endpoint, str(i)])
-               for i in range(ROLES)]
+               for i in range(participants)]
     session = zenoh.open(zenoh.Config.from_json5(client_config([endpoint], None, None)))
     alive: set[str] = set()
     all_alive = threading.Event()
 
     def on_alive(sample):
         alive.add(str(sample.key_expr))
-        if len(alive) == ROLES:
+        if len(alive) == participants:
             all_alive.set()
 
     session.liveliness().declare_subscriber("bare/alive/*", on_alive, history=True)
@@ -113,10 +128,10 @@ def bare_barrier(ticks: int) -> float:
     all_alive.wait(30)
     warm_up = b"warm-up"
     answered: set[str] = set()
-    while len(answered) < ROLES:  # until every client's subscription has reached the router
+    while len(answered) < participants:  # until every client's subscription has reached the router
         grant.put(warm_up)
         deadline = time.monotonic() + 0.5
-        while len(answered) < ROLES and time.monotonic() < deadline:
+        while len(answered) < participants and time.monotonic() < deadline:
             try:
                 key, payload = dones.get(timeout=0.1)
             except queue.Empty:
@@ -133,7 +148,7 @@ def bare_barrier(ticks: int) -> float:
         payload = tick.to_bytes(8, "little")
         grant.put(payload)
         count = 0
-        while count < ROLES:
+        while count < participants:
             if dones.get(timeout=10)[1] == payload:
                 count += 1
     elapsed = time.perf_counter() - started
@@ -152,6 +167,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--png", type=Path, default=None, help="also draw the numbers as a PNG figure here")
     parser.add_argument("--participants", type=int, nargs="*", default=[1, 3, 7, 15, 31],
                         help="in-process runs with these numbers of idle participants (how the cost grows)")
+    parser.add_argument("--sweep", action="store_true",
+                        help="also ticks/s over Zenoh against 1, 2, 4, 8, 16 participants, each beside a bare barrier")
     parser.add_argument("--bare-client", nargs=2, metavar=("ENDPOINT", "INDEX"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.bare_client:
@@ -164,10 +181,13 @@ def main(argv: list[str]) -> int:
         zenoh_rate = framework_zenoh(scenario, folder)
         inproc = framework_inproc(scenario)
         growth = {n: framework_inproc(_idle_scenario(folder, args.ticks, n)) for n in args.participants}
+        rows = sweep(folder, args.ticks) if args.sweep else []
     report = {"participants": ROLES, "ticks": args.ticks, "bare_barrier_ticks_per_s": bare,
               "zenoh_ticks_per_s": zenoh_rate, "inproc_ticks_per_s": inproc,
               "zenoh_over_bare": zenoh_rate / bare, "inproc_over_bare": inproc / bare,
               "inproc_ticks_per_s_by_participants": {str(n): rate for n, rate in growth.items()}}
+    if rows:
+        report["sweep"] = rows
     if args.png is not None:
         from bench.figures import write
         write("clock", report, args.png)
@@ -180,6 +200,12 @@ def main(argv: list[str]) -> int:
         print(f"  framework in-process    {inproc:9.0f} ticks/s   {inproc / bare:.2f}x of bare")
         for n, rate in growth.items():
             print(f"  in-process, {n:>3} participants {rate:9.0f} ticks/s   {rate / inproc:.2f}x of {ROLES}")
+        if rows:
+            print("ticks/s against participants (each beside a bare barrier of as many processes)")
+            print(f"  {'participants':>12} {'bare barrier':>13} {'framework':>10} {'ratio':>6}")
+            for r in rows:
+                print(f"  {r['participants']:>12} {r['bare_barrier_ticks_per_s']:>13.0f} "
+                      f"{r['zenoh_ticks_per_s']:>10.0f} {r['zenoh_over_bare']:>5.2f}x")
     return 0
 
 

@@ -32,7 +32,8 @@ def write(name: str, result: dict, path: str | Path) -> Path:
 @figure_of("clock")
 def clock(result: dict) -> Figure:
     growth = result.get("inproc_ticks_per_s_by_participants") or {}
-    fig, axes = plotting.figure(1, 2 if growth else 1, height_in=2.6)
+    sweep = result.get("sweep") or []
+    fig, axes = plotting.figure(1, 1 + bool(growth) + bool(sweep), height_in=2.6)
     plotting.ratio_bars(axes[0], ["bare Zenoh\nbarrier", "framework\nover Zenoh", "framework\nin-process"],
                         [result["bare_barrier_ticks_per_s"], result["zenoh_ticks_per_s"], result["inproc_ticks_per_s"]],
                         "ticks per second")
@@ -47,6 +48,20 @@ def clock(result: dict) -> Figure:
         axes[1].set_xlabel("participants")
         axes[1].set_ylabel("ticks per second")
         axes[1].set_title("cost as the participants grow")
+    if sweep:
+        ax = axes[-1]
+        n = [row["participants"] for row in sweep]
+        ax.plot(n, [row["bare_barrier_ticks_per_s"] for row in sweep], "o--", color=plotting.THESIS,
+                label="bare Zenoh barrier")
+        ax.plot(n, [row["zenoh_ticks_per_s"] for row in sweep], "o-", color=plotting.OURS, label="lockstep over Zenoh")
+        ax.set_xscale("log", base=2)
+        ax.set_xticks(n, [str(v) for v in n])
+        ax.xaxis.set_minor_locator(NullLocator())
+        ax.set_ylim(bottom=0)
+        ax.set_xlabel("participants")
+        ax.set_ylabel("ticks per second")
+        ax.set_title("over Zenoh, beside a bare barrier")
+        ax.legend(fontsize=7)
     fig.suptitle(f"Lockstep clock, participants doing no work, {result['ticks']} ticks", fontsize=9.5)
     return fig
 

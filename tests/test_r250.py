@@ -267,3 +267,29 @@ def test_stream_seeds_do_not_depend_on_the_process():
     env = dict(os.environ, PYTHONHASHSEED="12345")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout
     assert out.strip() == f"{stream_seed(7, 'world')} {stream_for(7, 'vital').words(4).tolist()}"
+
+
+def test_packed_state_is_state_with_the_ring_as_one_uint32_array():
+    """A checkpoint carries packed_state(): the same words, and the same bytes as converting state()'s list."""
+    from bus.codec import encode_value
+    rng = R250(7)
+    rng.normal_array(333)
+    rng.normal()
+    rng.words(17)
+    plain, packed = rng.state(), rng.packed_state()
+    assert packed["ring"].dtype == np.uint32 and packed["ring"].tolist() == plain["ring"]
+    assert encode_value(packed) == encode_value({**plain, "ring": np.asarray(plain["ring"], dtype=np.uint32)})
+    twin = R250(1)
+    twin.restore({**packed, "ring": [int(w) for w in packed["ring"]]})
+    assert twin.words(300).tolist() == rng.words(300).tolist()
+
+
+def test_bulk_words_follow_the_recurrence_across_every_doubling_of_the_lags():
+    """_extend computes long runs with doubled lags; each word must still be x[k-250] ^ x[k-103]."""
+    from bus.r250 import _extend, _uniform53, seed_ring
+    ring = np.asarray(seed_ring(11), dtype=np.uint32)
+    words = _extend(ring, 30_000).tolist()  # past 500, 1000, ..., 16000: five doublings
+    assert all(words[k] == words[k - 250] ^ words[k - 103] for k in range(250, len(words)))
+    pairs = np.asarray(words[:2000], dtype=np.uint32)
+    floats = [((a >> 5) * 67108864.0 + (b >> 6)) / 9007199254740992.0 for a, b in zip(words[:2000:2], words[1:2000:2])]
+    assert _uniform53(pairs).tolist() == floats
