@@ -174,3 +174,19 @@ def test_bench_figure(name, tmp_path, capsys):
     fig = bench.figures.FIGURES[name](result)
     check_values(result, fig)
     same_rendering(png, fig, tmp_path)
+
+
+@pytest.mark.parametrize("name, args", [("plan-static", ["--limit", "3"]),
+                                        ("topology-gain", ["--limit", "2", "--scenario", "trinity", "pipca",
+                                                           "--cell-m", "0.1"])])
+def test_planning_experiment_figures_draw_their_json(name, args, tmp_path, capsys):
+    png = tmp_path / f"{name}.png"
+    assert experiment_main([name, *args, "--json", "--png", str(png)]) == 0
+    results = json.loads(capsys.readouterr().out)
+    check_png(png)
+    fig = figures.FIGURES[name](results)
+    bars = [p.get_height() for p in fig.axes[0].patches]
+    if name == "plan-static":
+        assert np.allclose(bars[:3], [r["length_m"] * 100 for r in results[0]["rows"]])
+    else:
+        assert np.allclose(bars, [r["astar"]["gain_cells_pct"] for r in results[0]["rows"]])

@@ -205,3 +205,44 @@ def figure_7_4(results: list[dict]) -> Figure:
     impl = result["job"].get("impl", "?")
     fig.suptitle(f"Fig. 7.4: Trinity, 500 particles, {impl}: error and particle probability per cycle", fontsize=9.5)
     return fig
+
+
+@figure_of("plan-static")
+def plan_static(results: list[dict]) -> Figure:
+    """Tab. 7.8: path length and planning time per goal, ours beside the thesis's (planning's JSON)."""
+    from scenarios.experiments.planning import TAB_7_8
+    rows = results[0]["rows"]
+    labels = [str(i + 1) for i in range(len(rows))]
+    thesis_rows = [TAB_7_8[i] if results[0]["scenario"] == "trinity" and i < len(TAB_7_8) else (None, None)
+                   for i in range(len(rows))]
+    fig, axes = plotting.figure(1, 2, height_in=2.6)
+    plotting.paired_bars(axes[0], labels, [r["length_m"] * 100 for r in rows], [t[1] for t in thesis_rows],
+                         "path length (cm)")
+    axes[0].set_xlabel("goal")
+    axes[0].legend(fontsize=7)
+    plotting.paired_bars(axes[1], labels, [r["ms"] / 1000 for r in rows], [t[0] for t in thesis_rows],
+                         "planning time (s, log)", names=("ours (CPU)", "thesis (900 MHz Athlon)"))
+    axes[1].set_yscale("log")
+    axes[1].set_xlabel("goal")
+    axes[1].legend(fontsize=7)
+    fig.suptitle(f"Tab. 7.8: A* only on {results[0]['scenario']}, from {results[0]['start_pose'][:2]}", fontsize=9.5)
+    return fig
+
+
+@figure_of("topology-gain")
+def topology_gain(results: list[dict]) -> Figure:
+    """§7.2.4: the pre-plan's gain in expanded cells per pair and floor, the thesis's mean and maximum marked."""
+    from scenarios.experiments.planning import GAIN_MAX_PCT, GAIN_MEAN_PCT
+    fig, axes = plotting.figure(1, len(results), height_in=2.6)
+    for ax, result in zip(axes, results):
+        gains = [r["astar"]["gain_cells_pct"] for r in result["rows"]]
+        ax.bar(range(1, len(gains) + 1), gains, color=plotting.OURS, label="ours: A* cells")
+        ax.axhline(GAIN_MEAN_PCT, color=plotting.THIRD, linestyle="--", linewidth=1, label="thesis mean")
+        ax.axhline(GAIN_MAX_PCT, color=plotting.THIRD, linestyle=":", linewidth=1, label="thesis max")
+        ax.set_xticks(range(1, len(gains) + 1))
+        ax.set_xlabel("pair")
+        ax.set_ylabel("gain of the pre-plan (%)")
+        ax.set_title(f"{result['scenario']}: mean {result['summary']['astar_cells_mean_pct']:.1f} %")
+        ax.legend(fontsize=7)
+    fig.suptitle("§7.2.4: cells A* expands, with the region pre-plan against without", fontsize=9.5)
+    return fig

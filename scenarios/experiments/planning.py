@@ -17,6 +17,7 @@ import argparse
 import json
 import time
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
 from bus.errors import ScenarioError
@@ -181,6 +182,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--cell-m", type=float, default=None, help="override the matrix cell size (m)")
     parser.add_argument("--limit", type=int, default=None, help="only the first N goals or pairs")
     parser.add_argument("--json", action="store_true", help="print the numbers as JSON")
+    parser.add_argument("--png", type=Path, default=None, help="write the experiment's figure (PNG) here")
     args = parser.parse_args(argv)
     run, show, defaults = EXPERIMENTS[args.name]
     results = [run(name, args.cell_m, args.limit) for name in (args.scenario or defaults)]
@@ -190,4 +192,9 @@ def main(argv: list[str]) -> int:
         print(f"experiment {args.name}")
         for result in results:
             show(result)
+    if args.png is not None:
+        from scenarios.experiments.figures import write
+        write(args.name, results, args.png)
+        if not args.json:
+            print(f"PNG: {args.png}")
     return 0
