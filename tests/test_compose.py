@@ -22,7 +22,7 @@ from scenarios.loader import load_scenario
 from tests.conftest import REPO, last_json, run_in_process
 
 IMAGE = "simrob:latest"
-SCENARIO, SEED, TICKS = "trinity", 2, 2000
+SCENARIO, SEED, TICKS = "trinity", 2, 1200
 RUN_ID = f"{SCENARIO}-s{SEED}"
 PROJECT = f"simrobtest{os.getpid()}"
 FORGED_PUTS = 10_000

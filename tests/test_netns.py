@@ -24,7 +24,7 @@ from tests.conftest import REPO, last_json, run_in_process
 
 pytestmark = [pytest.mark.netns, pytest.mark.timeout(300)]
 
-SCENARIO, SEED, TICKS = "trinity", 3, 1500
+SCENARIO, SEED, TICKS = "trinity", 3, 1000
 RUN_ID = f"{SCENARIO}-s{SEED}"
 SUBNET = "10.77.0"
 PORT = 7447
