@@ -11,6 +11,7 @@ Trinity (2.48 x 2.48 m, four rooms); the robot drives the central corridor and t
     +-----+--+--+--+
 """
 import math
+from fractions import Fraction
 from pathlib import Path
 from types import MappingProxyType, SimpleNamespace
 
@@ -86,7 +87,11 @@ def test_integer_power_is_the_power_by_products():
     x = np.linspace(0.0, 1.0, 1001)
     for k in (1, 2, 7, 30, 31):
         assert np.allclose(integer_power(x, k), x ** k, rtol=1e-13, atol=0)
-    assert integer_power(x, 1) is not None and np.array_equal(integer_power(x, 1), x)
+    # dyadic bases whose powers are exact in float64: products give them bit for bit, exp(k log x) would not
+    bases = [0.0, 0.25, 0.5, 0.75, 1.0]                 # 3 ** 31 < 2 ** 53: every power below is exact
+    for k in (1, 2, 7, 30, 31):
+        exact = [float(Fraction(b) ** k) for b in bases]
+        assert integer_power(np.array(bases), k).tolist() == exact, k
 
 
 @pytest.mark.parametrize("tracking, power, best_share", [(True, 1, (0.50, 0.56)), (True, 30, (0.95, 0.98)),
@@ -126,12 +131,17 @@ def test_kidnapped_robot_is_relocalized():
     modes = []
     errors, localized = drive(mcl, robot, 1100, lambda k, r: (kidnap(k, r), modes.append(mcl.tracking)))
     assert errors[140] < 0.05 and errors[150:160].max() > 0.5   # was right, then wrong after the kidnap
-    assert np.median(errors[-100:]) < 0.15                # found again (in room1, within 15 cm)
     modes = np.array(modes)                               # the mode each cycle started in
     assert modes[:150].all()                              # a believed start tracks ...
     assert not modes[150:].all()                          # ... a relocalization after the kidnap searches ...
     first_search = 150 + int(np.argmin(modes[150:]))
-    assert modes[first_search:].any() == localized[first_search:].any()   # ... until localized again
+    assert localized[first_search:].any()                 # ... until localized again ...
+    found = first_search + int(np.argmax(localized[first_search:]))
+    assert found - 150 < 1664                             # within Table 7.4's range (500: 288-1664 cycles)
+    assert modes[found + 1:].all()                        # ... and then tracks again
+    # measured: localized again 767 cycles after the kidnap, then 9.8 cm median error (the filter settles
+    # about 10 cm off on room1's small loop); 12 cm leaves room for the seeds' spread, not for a lost pose
+    assert np.median(errors[-100:]) < 0.12
 
 
 def filter_case(tracking, changes_m):

@@ -1,7 +1,7 @@
 """The localizer role: its reads exclude the ground truth, bad params are ScenarioErrors, non-finite
 readings are counted drops, and two runs from one seed give the same bytes (also under other CPU features)."""
+import json
 import math
-import os
 import subprocess
 import sys
 import textwrap
@@ -18,6 +18,7 @@ from bus.r250 import R250
 from localizer.participant import Localizer
 from localizer.synthetic import SyntheticRobot
 from scenarios.loader import load_scenario
+from tests.dispatch import SETTINGS, assert_took_effect, child_env
 
 ROOT = Path(__file__).resolve().parents[1]
 TRINITY = ROOT / "scenarios" / "trinity"
@@ -59,7 +60,9 @@ def write_scenario(tmp_path: Path, extra: str = "", particles: int = 200) -> Pat
     return path
 
 
-def run_ticks(scenario, ticks=6, corrupt=False):
+def run_ticks(scenario, ticks=6, corrupt=False, trail=None):
+    """Step the localizer `ticks` times on a synthetic robot driving north from (1.15, 0.2); `trail`: a list
+    that receives the robot's true pose (x, y, theta) after each of its ticks."""
     spec = scenario.role("localizer")
     loc = Localizer()
     loc.setup(Context("localizer", scenario, spec.params, R250(99), scenario.dt_s, scenario.seed))
@@ -72,6 +75,8 @@ def run_ticks(scenario, ticks=6, corrupt=False):
         snap = Snapshot("localizer", tick, frozenset(Localizer.reads), dict(entries))
         outputs.append(encode_value(loc.step(tick, snap)))
         encoders, readings = robot.tick()
+        if trail is not None:
+            trail.append(robot.pose.copy())
         if corrupt and tick == 2:
             readings = readings.copy()
             readings[3] = np.nan
@@ -95,16 +100,22 @@ def test_bad_params_are_scenario_errors(tmp_path):
             load_scenario(write_scenario(tmp_path, extra))
 
 
-def test_entries_and_nonfinite_readings_are_counted(tmp_path):
+TRACK_TICKS = 60   # 3 s at 0.04 m/s: the robot is 12 cm from its start
+
+
+def test_entries_and_nonfinite_readings_are_counted_and_the_estimate_follows_the_robot(tmp_path):
     scenario = load_scenario(write_scenario(tmp_path, 'init = "known"'))
-    loc, outputs = run_ticks(scenario, corrupt=True)
+    trail = []
+    loc, outputs = run_ticks(scenario, ticks=TRACK_TICKS, corrupt=True, trail=trail)
     from bus.codec import decode_value
     last = decode_value(outputs[-1])
     est = last["estimate"]
     assert set(est) == {"x_m", "y_m", "theta_rad", "probability", "dispersion_m", "grouped", "localized",
                         "cycles_localized"}
     assert all(math.isfinite(est[k]) for k in ("x_m", "y_m", "theta_rad", "probability", "dispersion_m"))
-    assert math.hypot(est["x_m"] - 1.15, est["y_m"] - 0.2) < 0.1
+    seen = trail[-2]                                       # the last step used the sensing of the tick before
+    assert math.hypot(seen[0] - 1.15, seen[1] - 0.2) > 0.08   # the robot left its start: a frozen filter fails
+    assert math.hypot(est["x_m"] - seen[0], est["y_m"] - seen[1]) < 0.03
     assert last["particles"].shape == (200, 4) and last["filtered"]["points"].shape[1] == 2
     assert last["dropped"] == 1
 
@@ -116,23 +127,35 @@ def test_two_runs_give_identical_bytes(tmp_path):
     assert a == b
 
 
-def test_same_bytes_with_other_cpu_features(tmp_path):
-    path = write_scenario(tmp_path)
+def run_in_child(path: Path, env: dict) -> dict:
+    """run_ticks in a child process under dispatch setting `env` -> {"digest" of its outputs, "setting"}."""
     code = textwrap.dedent(f"""
-        import hashlib, sys
+        import hashlib, json, sys
+        from tests.dispatch import show_setting
+        shown = show_setting()
         sys.path.insert(0, {str(ROOT / 'tests')!r})
         from test_localizer_participant import run_ticks
         from scenarios.loader import load_scenario
         _, out = run_ticks(load_scenario({str(path)!r}))
-        print(hashlib.sha256(b"".join(out)).hexdigest())
+        print(json.dumps({{"digest": hashlib.sha256(b"".join(out)).hexdigest(), "setting": shown}}))
     """)
-    digests = []
-    for features in ("", "AVX512_ICL AVX512_SPR X86_V4"):
-        env = dict(os.environ, NPY_DISABLE_CPU_FEATURES=features)
-        done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, cwd=ROOT)
-        assert done.returncode == 0, done.stderr
-        digests.append(done.stdout.strip())
-    assert digests[0] == digests[1]
+    done = subprocess.run([sys.executable, "-c", code], env=child_env(env), capture_output=True, text=True, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def default_child(tmp_path_factory) -> tuple[Path, dict]:
+    path = write_scenario(tmp_path_factory.mktemp("dispatch"))
+    return path, run_in_child(path, {})
+
+
+@pytest.mark.parametrize("setting", ["numpy without AVX2/FMA3 and AVX-512", "libm without FMA/AVX2"])
+def test_same_bytes_with_other_cpu_features(default_child, setting):
+    path, plain = default_child
+    limited = run_in_child(path, SETTINGS[setting][0])
+    assert_took_effect(setting, limited["setting"])
+    assert limited["digest"] == plain["digest"]
 
 
 def test_checkpoint_restores_the_same_outputs_and_swaps_implementation(tmp_path):

@@ -8,19 +8,19 @@
 """
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 import pytest
 
+import bus.inproc as bus_inproc
 from bus.participant import Participant
 from recorder.errors import RecordingError
 from recorder.reader import RunReader
 from recorder.replay import max_abs_difference, replay
 from recorder.writer import RunWriter
 from scenarios.loader import load_scenario
-
-bus_inproc = pytest.importorskip("bus.inproc")
 
 TOML = """\
 [run]
@@ -224,10 +224,6 @@ def test_a_recording_with_another_seed_replays_with_that_seed(tmp_path):
 
 
 def test_trinity_replays_with_the_world_live_against_the_recorded_driver(tmp_path):
-    from scenarios.loader import list_scenarios
-
-    if "trinity" not in list_scenarios():
-        pytest.skip("the trinity scenario is not in this tree")
     scenario = load_scenario("trinity").with_overrides(ticks=120)
     writer = RunWriter(tmp_path / "run.mcap", scenario, "trinity-check", list(scenario.role_names))
     result = bus_inproc.run_scenario(scenario, sinks=[writer], run_id="trinity-check")
@@ -259,20 +255,26 @@ def test_a_recording_of_another_scenario_version_is_reported_before_replaying(co
 def test_a_localizer_replays_against_a_recorded_sensor_stream(tmp_path):
     """trinity with a localizer: the localizer alone live reproduces the run; another localizer
     implementation against the same recorded stream is reported from its first estimate on."""
-    import importlib.util
     import shutil
 
-    from scenarios.loader import SCENARIOS_DIR, list_scenarios
-
-    if "trinity" not in list_scenarios() or importlib.util.find_spec("localizer.participant") is None:
-        pytest.skip("the trinity scenario or the localizer role is not in this tree")
+    from scenarios.loader import SCENARIOS_DIR
     folder = tmp_path / "scenario"
     shutil.copytree(SCENARIOS_DIR / "trinity", folder)
     toml = folder / "scenario.toml"
     toml.write_text(toml.read_text().replace("particles = 500", "particles = 100"))  # trinity has a localizer
     scenario = load_scenario(toml).with_overrides(ticks=40)
     writer = RunWriter(tmp_path / "run" / "run.mcap", scenario, "trinity-localizer", list(scenario.role_names))
-    result = bus_inproc.run_scenario(scenario, sinks=[writer], run_id="trinity-localizer")
+    headings = {"thesis": {}, "amcl": {}}
+
+    def heading_of(name):
+        return lambda tick, writes: headings[name].__setitem__(tick, writes["localizer/estimate"]["theta_rad"]) \
+            if "localizer/estimate" in writes else None
+
+    result = bus_inproc.run_scenario(scenario, sinks=[writer], run_id="trinity-localizer",
+                                     observer=heading_of("thesis"))
+    # the same run with AMCL live (the scripted tour never reads the estimate, so the world is the same)
+    bus_inproc.run_scenario(scenario, observer=heading_of("amcl"),
+                            impl_overrides={"localizer": "localizer.participant:AmclLocalizer"})
     same = replay(tmp_path / "run", live=["localizer"])
     assert same.equal and same.fingerprint == result.fingerprint and "world" in same.played
     other = replay(tmp_path / "run", live=["localizer"],
@@ -280,4 +282,5 @@ def test_a_localizer_replays_against_a_recorded_sensor_stream(tmp_path):
     assert not other.equal
     assert (other.first_divergence.key, other.first_divergence.role) == ("localizer/estimate", "localizer")
     assert set(other.differing) <= {k for k in RunReader(tmp_path / "run").channels() if k.startswith("localizer/")}
-    assert 0.0 <= other.max_abs_difference["localizer/estimate.theta_rad"] <= np.pi
+    largest = max(abs(math.remainder(headings["amcl"][t] - headings["thesis"][t], math.tau)) for t in headings["amcl"])
+    assert largest > 0.01 and other.max_abs_difference["localizer/estimate.theta_rad"] == pytest.approx(largest)
