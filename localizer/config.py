@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Any, Mapping
 
 import numpy as np
@@ -16,12 +16,18 @@ from localizer.sensor_model import SensorLayout
 IMPLS = ("thesis", "amcl")
 INITS = ("known", "region", "uniform")
 MODELS = ("table", "exact")
+RULES = ("calibrated", "thesis")
 
 
 @dataclass(frozen=True)
 class LocalizerConfig:
-    """Everything `[roles.localizer]` may set, with the thesis's values as defaults (taken from MCLParams,
-    LocalizedRule and Kinematics, which document them).
+    """Everything `[roles.localizer]` may set (defaults documented in MCLParams, LocalizedRule, Kinematics).
+
+    A None is derived by `resolved` before the filter is built: with localized_rule = "calibrated" the
+    rule's probability, dispersion limit, group similarity and radius and the re-draw threshold come from
+    a Calibration of the map and the sensors (localizer.calibration); with "thesis" they are the thesis's
+    constants. The motion noise comes from the robot's encoder errors, the table cell from the map's size
+    and table_memory_mb.
 
     init: 'known' (normal spread of init_pos_std_m / init_theta_std_rad around init_pose, default the
     robot's start pose, each particle with init_probability), 'region' (uniform in region init_region),
@@ -38,7 +44,7 @@ class LocalizerConfig:
     init_probability: float = 0.0
     init_region: int = 0
     selection_power: int = MCLParams.selection_power
-    relocalize_below: float = MCLParams.relocalize_below
+    relocalize_below: float | None = None
     relocalize_fraction: float = MCLParams.relocalize_fraction
     distance_filter: bool = MCLParams.distance_filter
     filter_above: float = MCLParams.filter_above
@@ -46,19 +52,22 @@ class LocalizerConfig:
     filter_margin_frac: float = MCLParams.filter_margin_frac
     tracking_filter: bool = MCLParams.tracking_filter
     tracking_filter_max_sensors: int = MCLParams.tracking_filter_max_sensors
-    localized_probability: float = LocalizedRule.probability
-    localized_dispersion_m: float = LocalizedRule.dispersion_m
+    localized_rule: str = "calibrated"
+    calibration_poses: int = 256
+    localized_probability: float | None = None
+    localized_dispersion_m: float | None = None
     localized_grouped: float = LocalizedRule.grouped
     localized_cycles: int = LocalizedRule.cycles
-    group_similarity: float = LocalizedRule.group_similarity
-    group_radius_m: float = LocalizedRule.group_radius_m
-    noise_distance: float = Kinematics.noise_distance
-    noise_turn: float = Kinematics.noise_turn
+    group_similarity: float | None = None
+    group_radius_m: float | None = None
+    noise_distance: float | None = None
+    noise_turn: float | None = None
     noise_xy_m: float = Kinematics.noise_xy_m
     noise_theta_rad: float = Kinematics.noise_theta_rad
     model: str = "table"
-    table_cell_m: float = 0.01
+    table_cell_m: float | None = None
     table_n_theta: int = 360
+    table_memory_mb: float = 256.0
     clearance_m: float | None = None
     wall_thickness_m: float = 0.0
     # amcl
@@ -73,6 +82,38 @@ class LocalizerConfig:
     alpha_slow: float = 0.001
     alpha_fast: float = 0.1
     likelihood: str = "beam"              # measured better than "field" on the Trinity tour
+
+    @property
+    def needs_calibration(self) -> bool:
+        """True when the calibrated rule has a threshold left to derive."""
+        return self.localized_rule == "calibrated" and None in (
+            self.localized_probability, self.localized_dispersion_m, self.group_similarity, self.group_radius_m,
+            self.relocalize_below)
+
+    def resolved(self, robot: Any, bounds_m: tuple, calibration: Any = None) -> "LocalizerConfig":
+        """This config with every None derived: the rule from `calibration` (a localizer.calibration.Calibration,
+        needed when needs_calibration) or the thesis's constants, the motion noise from the robot's encoder
+        errors, the table cell from the map's bounds. The derivations: docs/localizer-calibration.md."""
+        if self.needs_calibration and calibration is None:
+            raise ValueError("the calibrated rule needs a Calibration (localizer.calibration.calibrate)")
+        if self.localized_rule == "calibrated" and calibration is not None:
+            derived = calibrated_rule(calibration)
+        else:
+            derived = {"localized_probability": LocalizedRule.probability,
+                       "localized_dispersion_m": LocalizedRule.dispersion_m,
+                       "group_similarity": LocalizedRule.group_similarity,
+                       "group_radius_m": LocalizedRule.group_radius_m,
+                       "relocalize_below": MCLParams.relocalize_below}
+        turn_error = robot.steer_encoder_error_rel if robot.kind == "ackermann" else robot.encoder_error_rel
+        derived.update(noise_distance=robot.encoder_error_rel, noise_turn=turn_error,
+                       table_cell_m=self.table_cell(bounds_m))
+        return replace(self, **{k: v for k, v in derived.items() if getattr(self, k) is None})
+
+    def table_cell(self, bounds_m: tuple) -> float:
+        """table_cell_m, or the finest cell whose table of bounds_m fits table_memory_mb."""
+        if self.table_cell_m is not None:
+            return self.table_cell_m
+        return table_cell_for(bounds_m, self.table_n_theta, self.table_memory_mb)
 
     def mcl_params(self) -> MCLParams:
         return MCLParams(self.particles, self.selection_power, self.relocalize_below, self.relocalize_fraction,
@@ -89,10 +130,45 @@ class LocalizerConfig:
                           noise_xy_m=self.noise_xy_m, noise_theta_rad=self.noise_theta_rad)
 
 
+#: the calibrated rule's dispersion limit as a share of the resolution (Trinity: 5.7 cm -> 1.9 cm, the
+#: thesis's 2 cm; PIPCA: 24 cm -> 8 cm where the thesis measured 2.83 cm while localized and we used 10)
+DISPERSION_PER_RESOLUTION = 1.0 / 3.0
+#: the calibrated probability threshold in standard deviations of the true-pose similarity under its mean
+PROBABILITY_STDS = 0.5
+#: the smallest table cell the default picks; finer costs memory without changing a sonar's reading
+TABLE_CELL_MIN_M = 0.01
+
+
+def calibrated_rule(calibration: Any) -> dict[str, float]:
+    """The rule's thresholds from a Calibration: probability: half a standard deviation under the true-pose
+    similarity's mean (the best of a converged cloud scores about the mean or more); re-draw below its 1 % quantile; the group: particles scoring at least the true pose's mean similarity,
+    within one resolution of the best; the dispersion limit a third of the resolution."""
+    c = calibration
+    return {"localized_probability": c.mean - PROBABILITY_STDS * c.std, "relocalize_below": c.q01, "group_similarity": c.mean,
+            "group_radius_m": c.resolution_m, "localized_dispersion_m": DISPERSION_PER_RESOLUTION * c.resolution_m}
+
+
+def table_bytes(bounds_m: tuple, cell_m: float, n_theta: int) -> int:
+    """Memory of a range table over bounds_m (x0, y0, x1, y1) at cell_m with n_theta headings (uint16)."""
+    nx = max(1, math.ceil((bounds_m[2] - bounds_m[0]) / cell_m))
+    ny = max(1, math.ceil((bounds_m[3] - bounds_m[1]) / cell_m))
+    return 2 * nx * ny * int(n_theta)
+
+
+def table_cell_for(bounds_m: tuple, n_theta: int, memory_mb: float) -> float:
+    """The finest cell (1 cm or more, whole millimetres) whose range table fits memory_mb."""
+    budget = memory_mb * 1e6
+    area = (bounds_m[2] - bounds_m[0]) * (bounds_m[3] - bounds_m[1])
+    cell = max(TABLE_CELL_MIN_M, math.ceil(1000.0 * math.sqrt(2.0 * n_theta * area / budget)) / 1000.0)
+    while table_bytes(bounds_m, cell, n_theta) > budget:
+        cell += 0.001
+    return cell
+
+
 _FRACTIONS = {"init_probability", "relocalize_below", "relocalize_fraction", "filter_above", "localized_probability",
               "localized_grouped", "group_similarity", "z_hit", "z_rand", "kld_err", "alpha_slow", "alpha_fast",
               "noise_distance", "noise_turn", "filter_margin_frac"}
-_CHOICES = {"init": INITS, "model": MODELS, "likelihood": ("beam", "field")}
+_CHOICES = {"init": INITS, "model": MODELS, "likelihood": ("beam", "field"), "localized_rule": RULES}
 
 
 def parse_config(file: str, params: Mapping[str, Any], impl: str = "thesis") -> LocalizerConfig:
@@ -126,7 +202,7 @@ def parse_config(file: str, params: Mapping[str, Any], impl: str = "thesis") -> 
             if key in _FRACTIONS and value > 1:
                 raise ScenarioError(file, field, f"{value} is a fraction and must be within [0, 1]",
                                     f"write e.g. {key} = 0.9 for 90 %")
-            if key in ("table_cell_m", "group_radius_m", "localized_dispersion_m", "sigma_hit_m", "kld_bin_m",
+            if key in ("table_cell_m", "table_memory_mb", "group_radius_m", "localized_dispersion_m", "sigma_hit_m", "kld_bin_m",
                        "kld_bin_rad") and value <= 0:
                 raise ScenarioError(file, field, "must be > 0", "give a positive value")
         values[key] = value
@@ -138,6 +214,20 @@ def parse_config(file: str, params: Mapping[str, Any], impl: str = "thesis") -> 
         raise ScenarioError(file, "roles.localizer.min_particles", "larger than particles",
                             "keep min_particles <= particles (particles is the KLD maximum)")
     return config
+
+
+def check_table(file: str, config: LocalizerConfig, bounds_m: tuple) -> None:
+    """ScenarioError when the range table an explicit table_cell_m asks for exceeds table_memory_mb."""
+    if config.model != "table" or config.table_cell_m is None:
+        return
+    need = table_bytes(bounds_m, config.table_cell_m, config.table_n_theta)
+    if need > config.table_memory_mb * 1e6:
+        fit = table_cell_for(bounds_m, config.table_n_theta, config.table_memory_mb)
+        raise ScenarioError(file, "roles.localizer.table_cell_m",
+                            f"a {config.table_cell_m:g} m range table of this map needs {need / 1e6:.0f} MB, more "
+                            f"than table_memory_mb = {config.table_memory_mb:g}",
+                            f"leave table_cell_m out (it then picks {fit:g} m), write table_cell_m = {fit:g}, "
+                            f"or raise table_memory_mb to {math.ceil(need / 1e6)}")
 
 
 def sensor_layout(file: str, robot: Any) -> SensorLayout:
@@ -153,4 +243,4 @@ def sensor_layout(file: str, robot: Any) -> SensorLayout:
     arr = lambda name: np.array([getattr(s, name) for s in sensors], dtype=np.float64)  # noqa: E731
     return SensorLayout(arr("x_m"), arr("y_m"), arr("yaw_rad"), arr("aperture_rad"),
                         np.array([s.n_rays for s in sensors], dtype=np.int64), arr("min_range_m"),
-                        arr("max_range_m"), arr("error_rel"))
+                        arr("max_range_m"), arr("error_rel"), arr("error_m"))

@@ -1,13 +1,15 @@
 """The `localizer` role: maps world/ranges and world/encoders to the chosen filter and publishes its estimate."""
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from bus.errors import ScenarioError
 from bus.participant import Context, Participant, Snapshot
-from localizer.config import LocalizerConfig, parse_config, sensor_layout
+from localizer.calibration import calibrate
+from localizer.config import LocalizerConfig, check_table, parse_config, sensor_layout
 from localizer.estimate import decimate, estimate_entry
 from localizer.sensor_model import SensorModel
 from maps.polygon_map import PolygonMap
@@ -21,10 +23,39 @@ def _config(scenario: Any, params: Any, impl: str) -> LocalizerConfig:
     return parse_config(str(scenario.path), params, impl)
 
 
+def plan_clearance(config: LocalizerConfig, robot: Any) -> float:
+    return config.clearance_m if config.clearance_m is not None else robot.width_m / 2
+
+
+def check_sensors_reach(file: str, plan: PolygonMap, layout: Any) -> None:
+    """ScenarioError when no free place of the plan (a strided sample of at most 4096 free cells) has a wall
+    within the sensors' longest range: every reading would be max range and tell nothing."""
+    free = plan.free_grid
+    index = free.free_index[:: max(1, free.free_index.size // 4096)]
+    nx, ny = free.mask.shape
+    xs = free.origin_m[0] + (index // ny + 0.5) * free.cell_m
+    ys = free.origin_m[1] + (index % ny + 0.5) * free.cell_m
+    reach = float(layout.max_m.max()) + float(np.sqrt(layout.x_m ** 2 + layout.y_m ** 2).max())
+    seg = plan.segments_m
+    if seg.shape[0]:
+        near = np.full(xs.shape[0], np.inf)
+        for ax, ay, bx, by in seg:
+            ex, ey = bx - ax, by - ay
+            length2 = ex * ex + ey * ey
+            t = np.clip(((xs - ax) * ex + (ys - ay) * ey) / length2, 0.0, 1.0) if length2 > 0 else 0.0
+            dx, dy = xs - ax - t * ex, ys - ay - t * ey
+            near = np.minimum(near, dx * dx + dy * dy)
+        if float(near.min()) <= reach * reach:
+            return
+    raise ScenarioError(file, "sensors.max_range_m",
+                        f"no free place of the plan has a wall within the sensors' range ({reach:g} m)",
+                        "raise max_range_m to the size of the rooms, or check the plan's units")
+
+
 def build_plan(scenario: Any, config: LocalizerConfig, robot: Any) -> tuple[PolygonMap, Any]:
     """The control system's plan with the localizer's clearance and wall thickness, and the MapSet."""
     section = dict(scenario.section("maps"))
-    section["clearance_m"] = config.clearance_m if config.clearance_m is not None else robot.width_m / 2
+    section["clearance_m"] = plan_clearance(config, robot)
     if config.wall_thickness_m > 0:
         section["wall_thickness_m"] = config.wall_thickness_m
     maps = load_maps(scenario, section)
@@ -59,8 +90,13 @@ class Localizer(Participant):
         sensor_layout(str(scenario.path), robot)
         plan, maps = build_plan(scenario, config, robot)
         if plan.free_grid.free_index.size == 0:
-            raise ScenarioError(str(scenario.path), "maps.plan", "no free space left after the clearance",
-                                "lower roles.localizer.clearance_m")
+            raise ScenarioError(str(scenario.path), "maps.plan",
+                                f"no free space for the robot: the plan leaves no room {plan_clearance(config, robot):g} m "
+                                "off every wall (half the robot's width, or clearance_m)",
+                                "check that the plan's walls enclose rooms larger than the robot, or lower "
+                                "roles.localizer.clearance_m")
+        check_table(str(scenario.path), config, plan.bounds_m)
+        check_sensors_reach(str(scenario.path), plan, sensor_layout(str(scenario.path), robot))
         if config.init == "region":
             if maps.regions is None or config.init_region not in maps.regions.ids:
                 raise ScenarioError(str(scenario.path), "roles.localizer.init_region",
@@ -68,15 +104,23 @@ class Localizer(Participant):
 
     def setup(self, ctx: Context) -> None:
         self.ctx = ctx
-        self.config = _config(ctx.scenario, ctx.params, self.impl)
+        given = _config(ctx.scenario, ctx.params, self.impl)
         self.robot = robot_config(ctx.scenario)
         self.layout = sensor_layout(str(ctx.scenario.path), self.robot)
-        self.base_plan, self.maps = build_plan(ctx.scenario, self.config, self.robot)
+        self.base_plan, self.maps = build_plan(ctx.scenario, given, self.robot)
         self.rng = ctx.rng
         self.dropped = 0
         self.map_version: int | None = None
         self.map_ops: list = []
-        self.filter = self._make_filter(self.base_plan, self._model(self.base_plan, []))
+        bounds = self.base_plan.bounds_m
+        self.config = replace(given, table_cell_m=given.table_cell(bounds))
+        model = self._model(self.base_plan, [])
+        self.calibration = None
+        if given.needs_calibration:
+            self.calibration = calibrate(model, self.base_plan.free_grid, self.base_plan.inside_grid, self.rng,
+                                         given.calibration_poses)
+        self.config = given.resolved(self.robot, bounds, self.calibration)
+        self.filter = self._make_filter(self.base_plan, model)
         self._initialise()
         self.last: dict | None = None
 

@@ -20,7 +20,8 @@ MM_PER_M = 1000.0
 @dataclass(frozen=True)
 class SensorLayout:
     """Range sensors on the robot, arrays of shape (S,): pose on the robot (x_m, y_m, yaw_rad), aperture_rad,
-    n_rays, min_m, max_m, error (relative standard error of a reading)."""
+    n_rays, min_m, max_m, error (relative standard error of a reading), error_m (absolute standard error;
+    None: 0). A reading's standard error is error * d + error_m."""
 
     x_m: np.ndarray
     y_m: np.ndarray
@@ -30,6 +31,12 @@ class SensorLayout:
     min_m: np.ndarray
     max_m: np.ndarray
     error: np.ndarray
+    error_m: np.ndarray | None = None
+
+    @property
+    def abs_error_m(self) -> np.ndarray:
+        """(S,) absolute standard error of each sensor's readings in metres."""
+        return np.zeros(self.n_sensors) if self.error_m is None else np.asarray(self.error_m, dtype=np.float64)
 
     @property
     def n_sensors(self) -> int:
@@ -211,12 +218,17 @@ class SensorModel:
     def n_rays(self) -> int:
         return int(self._ray_sensor.shape[0])
 
-    def rays(self, poses: np.ndarray) -> np.ndarray:
-        """(N, 3) poses -> (N, R) ray lengths in metres (capped at each sensor's max range)."""
+    def rays(self, poses: np.ndarray, spread: np.ndarray | None = None) -> np.ndarray:
+        """(N, 3) poses -> (N, R) ray lengths in metres (capped at each sensor's max range). spread (N, R) in
+        [0, 1), when given, places every ray at random in its sensor's cone instead of at its part's centre."""
         poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
         ox, oy = sensor_origins(poses, self.layout)
         rx, ry = ox[:, self._ray_sensor], oy[:, self._ray_sensor]
-        angle = poses[:, 2:3] + self._ray_offset[None, :]
+        if spread is None:
+            angle = poses[:, 2:3] + self._ray_offset[None, :]
+        else:
+            lay, rs = self.layout, self._ray_sensor
+            angle = poses[:, 2:3] + lay.yaw_rad[rs][None, :] + (spread - 0.5) * lay.aperture_rad[rs][None, :]
         if self.table is not None:
             out = self.table.lookup(rx, ry, angle)
         else:
@@ -231,3 +243,16 @@ class SensorModel:
         rays = self.rays(poses)
         readings = np.minimum.reduceat(rays, self._starts, axis=1)
         return np.clip(readings, self.layout.min_m[None, :], self.layout.max_m[None, :])
+
+    def sense(self, poses: np.ndarray, rng) -> np.ndarray:
+        """(N, 3) poses -> (N, S) readings as the robot's sensors would give them there: each ray at random in
+        its cone, the shortest plus Gaussian error (error * d + error_m), clipped; max_m when nothing is hit.
+        Draws N * (R + S) numbers from rng (an R250 stream)."""
+        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+        n, lay = poses.shape[0], self.layout
+        spread = np.asarray(rng.uniform_array(n * self.n_rays), dtype=np.float64).reshape(n, self.n_rays)
+        shortest = np.minimum.reduceat(self.rays(poses, spread), self._starts, axis=1)
+        normals = np.asarray(rng.normal_array(n * lay.n_sensors, 0.0, 1.0), dtype=np.float64).reshape(n, lay.n_sensors)
+        seen = shortest < lay.max_m[None, :]
+        noisy = shortest + normals * (lay.error[None, :] * shortest + lay.abs_error_m[None, :])
+        return np.where(seen, np.clip(noisy, lay.min_m[None, :], lay.max_m[None, :]), lay.max_m[None, :])

@@ -3,6 +3,7 @@ set once the pose is known, and augmented-MCL recovery of a kidnapped robot."""
 import math
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -17,8 +18,12 @@ from localizer.motion import Kinematics  # noqa: E402
 from localizer.synthetic import SyntheticRobot  # noqa: E402
 
 
+ROBOT = SimpleNamespace(kind="ackermann", encoder_error_rel=0.10, steer_encoder_error_rel=0.10)
+
+
 def make(n, seed, **params):
-    config = parse_config("test", {"particles": n, **params}, "amcl")
+    given = parse_config("test", {"particles": n, "localized_rule": "thesis", **params}, "amcl")
+    config = given.resolved(ROBOT, PLAN.bounds_m)
     kin = Kinematics("ackermann", wheelbase_m=0.06, noise_xy_m=config.noise_xy_m, noise_theta_rad=config.noise_theta_rad)
     return AMCL(MODEL, PLAN, kin, config, R250(seed))
 
