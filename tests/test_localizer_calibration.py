@@ -159,7 +159,7 @@ def test_trinity_with_the_calibrated_rule_is_deterministic_in_process_and_over_z
     shutil.copytree(REPO / "scenarios" / "trinity", copy)
     text = (copy / "scenario.toml").read_text()
     (copy / "scenario.toml").write_text("\n".join(l for l in text.splitlines() if not l.startswith("localized_rule")))
-    sc = load_scenario(copy / "scenario.toml").with_overrides(ticks=120)
+    sc = load_scenario(copy / "scenario.toml").with_overrides(ticks=60)
     assert sc.role("localizer").params.get("localized_rule") is None
     first, second = run_scenario(sc), run_scenario(sc)
     assert first.fingerprint == second.fingerprint

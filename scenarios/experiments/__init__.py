@@ -28,9 +28,8 @@ WRONG_POSES = [(0.45, 2.0, 0.0), (1.9, 2.1, math.pi), (2.15, 0.6, math.pi / 2), 
 
 
 #: Every thesis experiment decides "localized" by the thesis's literal rule (90 %, 2 cm, 90 %, re-draw
-#: below 77 %), which is what its tables measured; `--param localized_rule="calibrated"` runs the rule
-#: derived from the map and the sensors (docs/localizer-calibration.md) instead.
-THESIS_RULE = {"localized_rule": "thesis"}
+#: below 77 %; runner.build's default), which is what its tables measured; `--param
+#: localized_rule="calibrated"` runs the rule derived from the map and the sensors instead.
 RULE_NOTE = "localized rule: the thesis's constants (localized_rule = \"thesis\")"
 
 #: The thesis sets the "low dispersion" limit per environment (§6.2.3.1); 2 cm is its Trinity value, it gives
@@ -58,8 +57,7 @@ def _mean(values: list) -> float | None:
 # --- experiment definitions: a list of jobs and a report ---------------------------------------------
 def jobs_global(args) -> list[dict]:
     return [{"set": n, "scenario": "trinity", "seed": s, "ticks": args.ticks, "impl": args.impl,
-             "params": {"particles": n, "init": "uniform", **THESIS_RULE}} for n in (100, 500, 1000)
-            for s in range(1, args.seeds + 1)]
+             "params": {"particles": n, "init": "uniform"}} for n in (100, 500, 1000) for s in range(1, args.seeds + 1)]
 
 
 def report_global(results: list[dict]) -> list[str]:
@@ -95,7 +93,7 @@ def report_global(results: list[dict]) -> list[str]:
 
 def jobs_pipca(args) -> list[dict]:
     return [{"set": "pipca", "scenario": "pipca", "seed": s, "ticks": args.ticks, "impl": args.impl,
-             "params": {"particles": 100, "init": "known", **THESIS_RULE, "table_cell_m": 0.05, "table_n_theta": 180,
+             "params": {"particles": 100, "init": "known", "table_cell_m": 0.05, "table_n_theta": 180,
                         "localized_dispersion_m": PIPCA_DISPERSION_M, "group_radius_m": 0.15, **PIPCA_NOISE}}
             for s in range(1, args.seeds + 1)]
 
@@ -122,8 +120,7 @@ def report_pipca(results: list[dict]) -> list[str]:
 
 def jobs_relocalize(args) -> list[dict]:
     return [{"set": n, "scenario": "trinity", "seed": 1, "pose": i + 1, "ticks": args.ticks, "impl": args.impl,
-             "params": {"particles": n, "init": "known", "init_pose": list(WRONG_POSES[i]), "init_probability": 0.99,
-                        **THESIS_RULE}}
+             "params": {"particles": n, "init": "known", "init_pose": list(WRONG_POSES[i]), "init_probability": 0.99}}
             for n in (100, 500, 1000) for i in range(min(args.seeds, len(WRONG_POSES)))]
 
 
@@ -150,9 +147,9 @@ def report_relocalize(results: list[dict]) -> list[str]:
 
 def jobs_dynamic(args) -> list[dict]:
     jobs = [{"set": level, "scenario": f"trinity_dynamic{level}", "seed": s, "ticks": args.ticks, "impl": args.impl,
-             "params": {"particles": 500, "init": "uniform", **THESIS_RULE}} for level in (1, 2, 3) for s in range(1, args.seeds + 1)]
+             "params": {"particles": 500, "init": "uniform"}} for level in (1, 2, 3) for s in range(1, args.seeds + 1)]
     jobs += [{"set": "3-known", "scenario": "trinity_dynamic3", "seed": s, "ticks": args.ticks, "impl": args.impl,
-              "params": {"particles": 500, "init": "known", **THESIS_RULE}} for s in range(1, args.seeds + 1)]
+              "params": {"particles": 500, "init": "known"}} for s in range(1, args.seeds + 1)]
     return jobs
 
 
@@ -190,7 +187,7 @@ def report_dynamic(results: list[dict]) -> list[str]:
 
 def jobs_figure(args) -> list[dict]:
     return [{"set": "fig", "scenario": "trinity", "seed": 1, "ticks": args.ticks or 500, "impl": args.impl,
-             "params": {"particles": 500, "init": "uniform", **THESIS_RULE}, "series": True}]
+             "params": {"particles": 500, "init": "uniform"}, "series": True}]
 
 
 def report_figure(results: list[dict]) -> list[str]:
@@ -292,7 +289,7 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps([{"job": r["job"], "metrics": r["metrics"]} for r in results], indent=2))
     else:
         print(f"experiment {args.name}, implementation {args.impl}")
-        rules = {job["params"].get("localized_rule") for job in jobs}
+        rules = {job["params"].get("localized_rule", "thesis") for job in jobs}
         if rules == {"thesis"}:
             print(RULE_NOTE)
         print("\n".join(report(results)))

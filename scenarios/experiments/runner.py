@@ -19,10 +19,12 @@ LOST_ERROR_M = 0.10
 
 
 def build(job: dict) -> Any:
-    """job {scenario, seed, ticks?, impl, params, events?: [(tick, action, fields)]} -> a Scenario."""
+    """job {scenario, seed, ticks?, impl, params, events?: [(tick, action, fields)]} -> a Scenario; the localizer
+    decides 'localized' by the thesis's rule unless params set localized_rule."""
     from localizer.participant import Localizer
     sc = load_scenario(job["scenario"]).with_overrides(seed=job["seed"], ticks=job.get("ticks"))
     params = dict(job["params"])
+    params.setdefault("localized_rule", "thesis")           # what the thesis's tables measured
     params.setdefault("wall_thickness_m", float(sc.section("world").get("wall_thickness_m", 0.0)))
     spec = RoleSpec("localizer", IMPLS[job["impl"]], MappingProxyType(params))
     roles = tuple(r for r in sc.roles if r.name != "localizer") + (spec,)
