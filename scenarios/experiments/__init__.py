@@ -29,6 +29,11 @@ WRONG_POSES = [(0.45, 2.0, 0.0), (1.9, 2.1, math.pi), (2.15, 0.6, math.pi / 2), 
                (2.2, 2.2, -math.pi / 2), (1.6, 0.4, 0.0)]
 
 
+#: Every thesis experiment decides "localized" by the thesis's literal rule (90 %, 2 cm, 90 %, re-draw
+#: below 77 %; runner.build's default), which is what its tables measured; `--param
+#: localized_rule="calibrated"` runs the rule derived from the map and the sensors instead.
+RULE_NOTE = "localized rule: the thesis's constants (localized_rule = \"thesis\")"
+
 #: The thesis sets the "low dispersion" limit per environment (§6.2.3.1); 2 cm is its Trinity value, it gives
 #: none for PIPCA (where it measured 2.83 cm while localized); our PIPCA clouds are wider (the jitter
 #: below), so we use 10 cm and a 15 cm group radius there.
@@ -297,6 +302,9 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps([{k: r[k] for k in ("job", "metrics", "series") if k in r} for r in results], indent=2))
     else:
         print(f"experiment {args.name}, implementation {args.impl}")
+        rules = {job["params"].get("localized_rule", "thesis") for job in jobs}
+        if rules == {"thesis"}:
+            print(RULE_NOTE)
         print("\n".join(report(results)))
     path = args.png
     if path is None and args.name == "figure-7-4":
