@@ -6,7 +6,10 @@ STAMP   := $(VENV)/.installed
 SCENARIO ?= trinity
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test test-fast clean
+CARGO   := $(shell command -v cargo 2>/dev/null)
+RUST_DIR := bus/rust
+
+.PHONY: setup demo test test-fast clean rust rust-test
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -18,8 +21,16 @@ setup: $(STAMP)
 demo: setup
 	$(SIMROB) run $(SCENARIO)
 
-test: setup
+# With cargo: build simrob-node-rs and run the Rust tests first; without it the tests marked `rust` skip.
+test: setup $(if $(CARGO),rust-test)
 	$(PY) -m pytest -q $(PYTEST_ARGS)
+
+# The Rust participant runtime (bus/rust): simrob-node-rs in bus/rust/target/release.
+rust:
+	cd $(RUST_DIR) && cargo build --release --locked
+
+rust-test: rust
+	cd $(RUST_DIR) && cargo test --release --locked
 
 # Skips the tests that need Docker or network namespaces.
 test-fast: setup

@@ -11,6 +11,7 @@ from pathlib import Path
 from bus.acl import OPERATOR, ROUTER_USER, Credentials
 from bus.conductor import RECORDER
 from bus.errors import SimulationError
+from bus.foreign import is_rust, rust_node_command
 from bus.inproc import RunResult
 from bus.process import free_port, run_conductor, wait_for_port
 from scenarios.model import Scenario
@@ -51,10 +52,11 @@ class LocalStack:
         return ["--scenario", str(self.scenario.path), "--seed", str(self.scenario.seed),
                 "--ticks", str(self.scenario.ticks), "--run-id", self.run_id]
 
-    def _spawn(self, name: str, args: list[str]) -> subprocess.Popen:
+    def _spawn(self, name: str, args: list[str], command: list[str] | None = None) -> subprocess.Popen:
+        """Start `simrob ARGS` (or `command` as it is) with its output in logs/<name>.log."""
         self.logs.mkdir(parents=True, exist_ok=True)
         log = open(self.logs / f"{name}.log", "wb")
-        process = subprocess.Popen(_cli(*args), stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ),
+        process = subprocess.Popen(command or _cli(*args), stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ),
                                    cwd=os.getcwd())
         self.processes[name] = process
         return process
@@ -95,6 +97,8 @@ class LocalStack:
             args += ["--out", str(self.run_dir)]
         if impl:
             args += ["--impl", impl]
+        if role != RECORDER and is_rust(impl or self.scenario.role(role).impl):
+            return self._spawn(role, args, command=rust_node_command(*args[1:]))
         return self._spawn(role, args)
 
     def start_conductor(self, missing_timeout_s: float = 30.0) -> subprocess.Popen:
