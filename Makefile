@@ -6,7 +6,7 @@ STAMP   := $(VENV)/.installed
 SCENARIO ?= trinity
 PYTEST_ARGS ?=
 
-CARGO   := $(shell command -v cargo 2>/dev/null)
+CARGO   := $(shell command -v cargo 2>/dev/null || ls $$HOME/.cargo/bin/cargo 2>/dev/null)
 RUST_DIR := bus/rust
 
 .PHONY: setup demo test test-fast clean rust rust-test
@@ -27,10 +27,10 @@ test: setup $(if $(CARGO),rust-test)
 
 # The Rust participant runtime (bus/rust): simrob-node-rs in bus/rust/target/release.
 rust:
-	cd $(RUST_DIR) && cargo build --release --locked
+	cd $(RUST_DIR) && $(or $(CARGO),cargo) build --release --locked
 
 rust-test: rust
-	cd $(RUST_DIR) && cargo test --release --locked
+	cd $(RUST_DIR) && $(CARGO) test --release --locked
 
 # Skips the tests that need Docker or network namespaces.
 test-fast: setup

@@ -5,6 +5,8 @@ counters role in Rust) gives the all-Python fingerprint; bad input to the Rust n
 """
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 
 import pytest
@@ -12,7 +14,8 @@ import pytest
 from bus.errors import SimulationError
 from bus.foreign import rust_binary
 from bus.inproc import run_scenario
-from bus.launcher import run_zenoh
+from bus.launcher import LocalStack, run_zenoh
+from bus.process import run_conductor
 from recorder.reader import RunReader
 from scenarios.loader import SCENARIOS_DIR, load_scenario
 from tests.rust_binary import require_rust_binary
@@ -76,6 +79,32 @@ def test_every_counters_role_in_rust_gives_the_all_python_fingerprint(binary, tm
                        record=False)
     assert result.fingerprint == python_fingerprint
     assert result.summary.steps["gamma"] > 0
+
+
+@pytest.mark.rust
+def test_a_rust_role_sigkilled_and_restarted_resumes_from_its_checkpoint(binary, tmp_path, python_fingerprint):
+    stack = LocalStack(counters_with(tmp_path, {"alpha"}), tmp_path / "run", "rust-kill", record=False)
+    killed = []
+
+    def on_tick(tick, _grant):
+        if tick == TICKS // 2 and not killed:
+            process = stack.processes["alpha"]
+            os.kill(process.pid, signal.SIGKILL)
+            process.wait()
+            killed.append(tick)
+            stack.start_role("alpha")
+
+    try:
+        stack.start_router()
+        stack.start_roles()
+        summary = run_conductor(stack.scenario, stack.endpoint, stack.run_id, stack.secrets, False, 30.0,
+                                on_tick=on_tick)
+    finally:
+        stack.stop()
+    assert killed and summary.error is None and summary.pauses >= 1
+    assert summary.fingerprint == python_fingerprint
+    log = (tmp_path / "run" / "logs" / "alpha.log").read_text()
+    assert "simrob" not in log  # the restarted Rust node ran to the end without an error
 
 
 def test_a_rust_role_is_refused_in_process(tmp_path):
