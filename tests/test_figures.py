@@ -190,3 +190,20 @@ def test_planning_experiment_figures_draw_their_json(name, args, tmp_path, capsy
         assert np.allclose(bars[:3], [r["length_m"] * 100 for r in results[0]["rows"]])
     else:
         assert np.allclose(bars, [r["astar"]["gain_cells_pct"] for r in results[0]["rows"]])
+
+
+def test_navigation_figures_draw_their_json(tmp_path):
+    """From JSON shaped as `simrob experiment navigate-* --json` prints it (the runs themselves are the
+    navigation tests' business): the bars are the results' numbers."""
+    static = [{"goal": [0.2, 0.2], "seed": s, "reached": True, "plan_length_m": 1.8 + 0.1 * s, "mean_error_m": 0.01 * s}
+              for s in (1, 2)] + [{"goal": [0.3, 2.2], "seed": 1, "reached": False, "plan_length_m": None,
+                                   "mean_error_m": None}]
+    check_png(figures.write("navigate-static", static, tmp_path / "static.png"))
+    fig = figures.FIGURES["navigate-static"](static)
+    assert fig.axes[0].patches[0].get_height() == pytest.approx(195.0)          # the mean of 190 and 200 cm
+    assert "2/3" in fig.axes[1].get_title()
+    tour = [{"world": "trinity_movers", "seed": s, "goals_reached": 6 - s, "collisions": s - 1, "mean_error_m": 0.008}
+            for s in (1, 2)]
+    check_png(figures.write("navigate-moving", tour, tmp_path / "moving.png"))
+    heights = [p.get_height() for p in figures.FIGURES["navigate-moving"](tour).axes[0].patches]
+    assert heights == [5, 4, 0, 1]

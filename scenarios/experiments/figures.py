@@ -246,3 +246,55 @@ def topology_gain(results: list[dict]) -> Figure:
         ax.legend(fontsize=7)
     fig.suptitle("§7.2.4: cells A* expands, with the region pre-plan against without", fontsize=9.5)
     return fig
+
+
+@figure_of("navigate-static")
+def navigate_static(results: list[dict]) -> Figure:
+    """Tab. 7.8 driven: plan length per goal beside the thesis's, and the real error on the way."""
+    from scenarios.experiments.navigation import THESIS_LENGTH_CM
+    goals = sorted({tuple(r["goal"]) for r in results}, key=[tuple(r["goal"]) for r in results].index)
+    labels = [str(i + 1) for i in range(len(goals))]
+    per_goal = [[r for r in results if tuple(r["goal"]) == g] for g in goals]
+    lengths = [spread([r["plan_length_m"] and r["plan_length_m"] * 100 for r in rows]) for rows in per_goal]
+    errors = [spread([r["mean_error_m"] and r["mean_error_m"] * 100 for r in rows]) for rows in per_goal]
+    fig, axes = plotting.figure(1, 2, height_in=2.6)
+    plotting.paired_bars(axes[0], labels, [m for m, _ in lengths], THESIS_LENGTH_CM[:len(goals)],
+                         "plan length (cm)", ours_err=[s for _, s in lengths])
+    axes[0].set_xlabel("goal")
+    axes[0].legend(fontsize=7)
+    reached = sum(bool(r["reached"]) for r in results)
+    axes[1].bar(range(len(goals)), [m for m, _ in errors], yerr=[s for _, s in errors], color=plotting.OURS, capsize=2)
+    axes[1].set_xticks(range(len(goals)), labels)
+    axes[1].set_xlabel("goal")
+    axes[1].set_ylabel("mean real error on the way (cm)")
+    axes[1].set_title(f"reached, no collision: {reached}/{len(results)} (thesis 10/10)")
+    fig.suptitle("Tab. 7.8: navigation in the static arena from the known start", fontsize=9.5)
+    return fig
+
+
+def _navigate_tour(results: list[dict], title: str) -> Figure:
+    seeds = [str(r["seed"]) for r in results]
+    fig, axes = plotting.figure(1, 2, height_in=2.6)
+    axes[0].bar(range(len(results)), [r["goals_reached"] for r in results], color=plotting.OURS, label="goals reached")
+    axes[0].bar(range(len(results)), [r["collisions"] for r in results], color=plotting.THIRD, label="collisions")
+    axes[0].axhline(5, color=plotting.THESIS, linestyle="--", linewidth=1, label="goals given (the thesis: all)")
+    axes[0].set_xticks(range(len(results)), seeds)
+    axes[0].set_xlabel("seed")
+    axes[0].set_ylabel("count")
+    axes[0].legend(fontsize=7)
+    axes[1].bar(range(len(results)), [(r["mean_error_m"] or math.nan) * 100 for r in results], color=plotting.OURS)
+    axes[1].set_xticks(range(len(results)), seeds)
+    axes[1].set_xlabel("seed")
+    axes[1].set_ylabel("mean real error (cm)")
+    fig.suptitle(title, fontsize=9.5)
+    return fig
+
+
+@figure_of("navigate-unmapped")
+def navigate_unmapped(results: list[dict]) -> Figure:
+    return _navigate_tour(results, "§7.2.2: five goals among furniture the map lacks (the thesis: all reached, 2.16 cm)")
+
+
+@figure_of("navigate-moving")
+def navigate_moving(results: list[dict]) -> Figure:
+    return _navigate_tour(results, "§7.2.3: five goals among seven moving people")

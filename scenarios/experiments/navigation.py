@@ -178,6 +178,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--particles", type=int, default=500)
     parser.add_argument("--ticks", type=int, default=None, help="default 2400 per goal, 6000 per tour")
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--png", type=Path, default=None, help="write the experiment's figure (PNG) here")
     args = parser.parse_args(argv)
     if args.name == "navigate-static":
         work, show = run_goal, report
@@ -198,6 +199,9 @@ def main(argv: list[str] | None = None) -> int:
         print(line)
     if args.json:
         print(json.dumps(results))
+    if args.png is not None:
+        from scenarios.experiments.figures import write
+        write(args.name, results, args.png)
     return 0 if all(r.get("reached", r.get("goals_reached") == 5) for r in results) else 1
 
 
