@@ -452,7 +452,8 @@ class Conductor:
         self.done = {}
         self.last_progress = time.monotonic()
         self._save()
-        self._publish_grant()
+        if not self.missing():  # a required role is away: the run pauses here until it is back (_all_present)
+            self._publish_grant()
         if self.grant.final and not recorder:
             self._finish(None)
 

@@ -97,7 +97,8 @@ def _compose_scale(scenario: str) -> subprocess.CompletedProcess:
 
 def test_compose_scale_leaves_out_the_services_a_scenario_has_no_role_for():
     assert _compose_scale("trinity").stdout.split() == []
-    lacking = sorted({"world", "vital", "localizer"} - set(load_scenario("pipca").role_names))
+    services = {"world", "localizer", "vital", "functional", "deliberative", "director"}
+    lacking = sorted(services - set(load_scenario("pipca").role_names))
     assert _compose_scale("pipca").stdout.split() == [a for role in lacking for a in ("--scale", f"{role}=0")]
 
 
