@@ -25,6 +25,7 @@ from localizer.sensor_model import SensorLayout, SensorModel
 from maps.scenario import load_maps
 
 TRINITY = Path(__file__).resolve().parents[1] / "scenarios" / "trinity"
+ROBOT = SimpleNamespace(kind="ackermann", encoder_error_rel=0.10, steer_encoder_error_rel=0.10)  # Trinity's
 SIZES = (100, 500, 1000, 5000)
 
 
@@ -65,7 +66,9 @@ def measure(sizes=SIZES) -> dict:
                "table_beams_per_s": _best_rate(beams, lambda: table.rays(poses)),
                "exact_beams_per_s": _best_rate(beams, lambda: exact.rays(poses), min_s=0.1)}
         for name, model in (("thesis", table), ("thesis_exact", exact), ("amcl", table)):
-            config = parse_config("bench", {"particles": n, "min_particles": min(100, n)}, "amcl" if name == "amcl" else "thesis")
+            given = parse_config("bench", {"particles": n, "min_particles": min(100, n), "localized_rule": "thesis"},
+                                 "amcl" if name == "amcl" else "thesis")
+            config = given.resolved(ROBOT, plan.bounds_m)
             if name == "amcl":
                 f = AMCL(model, plan, kin, config, R250(3))
             else:
