@@ -27,6 +27,9 @@ RUN_ID = f"{SCENARIO}-s{SEED}"
 PROJECT = f"simrobtest{os.getpid()}"
 FORGED_PUTS = 10_000
 ROLES = tuple(load_scenario(SCENARIO).role_names)
+#: The roles whose writes the probe waits for and counts: the director writes only at events, the planner
+#: only when asked for a plan.
+WRITERS = tuple(r for r in ROLES if r not in ("director", "deliberative"))
 BUILD_TIMEOUT_S = 1500
 RUN_TIMEOUT_S = 300
 BUILD_AND_RUN = pytest.mark.timeout(BUILD_TIMEOUT_S + 2 * RUN_TIMEOUT_S)  # the first test builds the image
@@ -190,7 +193,7 @@ def compose_run(image, tmp_path_factory) -> dict:
         probes["forge"] = _docker_run(network, mounts, "/probe.py", "--connect", "tcp/router:7447",
                                       "--run-id", RUN_ID, "--target", "vital/command", "--forger", "world=/s/world",
                                       *[a for user in readers for a in ("--reader", f"{user}=/s/{user}")],
-                                      "--roles", ",".join(ROLES), "--puts", str(FORGED_PUTS))
+                                      "--roles", ",".join(WRITERS), "--puts", str(FORGED_PUTS))
 
     try:
         up = subprocess.Popen([*compose, "up", "--abort-on-container-exit", "--exit-code-from", "conductor"],
@@ -298,7 +301,7 @@ def test_without_the_acl_the_same_forged_puts_arrive(open_router_probe):
 def test_every_role_and_the_operator_still_read_every_roles_writes(forge_report):
     assert set(forge_report["readers"]) == {"operator", *ROLES}
     for seen in forge_report["readers"].values():
-        assert set(seen["honest"]) == set(ROLES)
+        assert set(seen["honest"]) == set(WRITERS)
         assert all(n > 0 for n in seen["honest"].values())
 
 

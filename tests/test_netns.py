@@ -33,6 +33,9 @@ ROUTER_ADDRESS = f"{SUBNET}.1"
 ENDPOINT = f"tcp/{ROUTER_ADDRESS}:{PORT}"
 HOSTS = ("router", "alpha", "beta", "gamma")
 ROLES = tuple(load_scenario(SCENARIO).role_names)
+#: The roles whose writes the probe waits for and counts: the director writes only at events, the planner
+#: only when asked for a plan.
+WRITERS = tuple(r for r in ROLES if r not in ("director", "deliberative"))
 FORGED_PUTS = 10_000
 SIMROB = str(Path(sys.executable).with_name("simrob"))
 RUN_TIMEOUT_S = 180
@@ -181,7 +184,7 @@ def spread_run(hosts, tmp_path_factory) -> dict:
         readers = [a for user in ("operator", *ROLES) for a in ("--reader", f"{user}={secrets / user}")]
         start("probe", "gamma", sys.executable, str(REPO / "docker" / "ownership_probe.py"), "--connect", ENDPOINT,
               "--run-id", RUN_ID, "--target", "vital/command", "--forger", f"world={secrets / 'world'}",
-              *readers, "--roles", ",".join(ROLES), "--puts", str(FORGED_PUTS))
+              *readers, "--roles", ",".join(WRITERS), "--puts", str(FORGED_PUTS))
         node("recorder", "alpha", "--out", str(out))
         for number, role in enumerate(ROLES):
             node(role, ("alpha", "beta")[number % 2])
@@ -222,7 +225,7 @@ def test_forged_puts_from_another_host_never_arrive_and_every_reader_sees_every_
     for user, seen in report["readers"].items():
         assert seen["forged"] == 0, f"{user} received forged samples"
         assert seen["after_flood"] >= 20
-        assert set(seen["honest"]) == set(ROLES)
+        assert set(seen["honest"]) == set(WRITERS)
     assert spread_run["summary"]["forged"] == 0
 
 

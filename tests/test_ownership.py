@@ -39,14 +39,18 @@ def _forge_during_run(stack: LocalStack, scenario, user: str | None, owner: str)
     forger = connect(stack.endpoint, user, stack.secrets)
     made = [0]
 
+    going = threading.Event()
+
     def flood():
+        going.wait(60.0)  # once the run is going, every role has subscribed
         for seq in range(1, FORGED_PUTS + 1):
             forger.put(keys.bb("alpha/count"), Envelope(seq % 400, owner, seq % 400 + 1, {"count": -1}).encode())
             made[0] += 1
 
     thread = threading.Thread(target=flood)
     thread.start()
-    summary = run_conductor(scenario, stack.endpoint, stack.run_id, stack.secrets, False, 30.0)
+    summary = run_conductor(scenario, stack.endpoint, stack.run_id, stack.secrets, False, 30.0,
+                            on_tick=lambda tick, _grant: going.set())
     thread.join()
     watcher.loop.drain()
     forger.close()

@@ -67,7 +67,7 @@ def test_worlds_are_the_same_with_other_cpu_kernels_in_every_participant(tmp_pat
     """numpy's SIMD dispatch (AVX2/FMA3 and AVX-512 off) and glibc's FMA variants off (DESIGN §6) for
     every process of a Zenoh run: world, driver and the thesis localizer, which localizes at tick ~300
     and then tracks. Same fingerprint, same recording bytes."""
-    run = ("run", "trinity", "--ticks", "400", "--no-rrd", "--json", "--out")
+    run = ("run", "trinity_tour", "--ticks", "400", "--no-rrd", "--json", "--out")
     outputs = {}
     for name, env in (("plain", {}), ("limited", SETTINGS["all of them"][0])):
         done = subprocess.run([sys.executable, "-c", RUN_UNDER_SETTING, *run, str(tmp_path / name)],
@@ -75,7 +75,7 @@ def test_worlds_are_the_same_with_other_cpu_kernels_in_every_participant(tmp_pat
         assert done.returncode == 0, done.stderr
         lines = done.stdout.strip().splitlines()
         outputs[name] = {"setting": json.loads(lines[0])["setting"], "report": json.loads(lines[-1]),
-                         "mcap": (tmp_path / name / "trinity-s1" / "run.mcap").read_bytes()}
+                         "mcap": (tmp_path / name / "trinity_tour-s1" / "run.mcap").read_bytes()}
     assert_took_effect("all of them", outputs["limited"]["setting"])
     plain, limited = outputs["plain"], outputs["limited"]
     assert plain["report"]["localization"]["first_localized_tick"] < 390
