@@ -12,7 +12,7 @@ from bus.codec import CodecError, decode_value, encode_value
 from bus.errors import ScenarioError, SimulationError
 from bus.keys import RunKeys
 
-ANSWER_TIMEOUT_S = 10.0
+ANSWER_TIMEOUT_S = 30.0
 RESEND_S = 1.0
 DOOR_STATES = ("open", "closed")
 

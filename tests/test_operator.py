@@ -96,7 +96,8 @@ def _wait_until_ticking(run_dir, process, timeout_s: float = 120.0) -> None:
 
 
 def test_simrob_edit_over_zenoh_is_recorded_and_replays_exactly(tmp_path):
-    process = _start_run(tmp_path, 700)
+    ticks = 1500  # long enough that the run is still going when a loaded machine has started `simrob edit`
+    process = _start_run(tmp_path, ticks)
     run_dir = tmp_path / "trinity_tour-s1"
     try:
         _wait_until_ticking(run_dir, process)
@@ -108,7 +109,7 @@ def test_simrob_edit_over_zenoh_is_recorded_and_replays_exactly(tmp_path):
         if process.poll() is None:
             process.kill()
     assert process.returncode == 0, err
-    assert 0 < tick < 700
+    assert 0 < tick < ticks
     reader = RunReader(run_dir, quiet=True)
     events = [e for e in reader.events() if e.kind == "operator"]
     assert [(e.tick, e.payload["events"]) for e in events] == [(tick, [{"action": "teleport_robot", "pose": KIDNAP}])]
