@@ -344,51 +344,77 @@ def _high_word_float(x: float) -> int:
     return (struct.unpack("<q", struct.pack("<d", x))[0] >> 32) & 0x7FFFFFFF
 
 
+def _reduce_float(x: float) -> tuple[float, int, float, float, bool]:
+    """One finite float -> (x after the fmod pre-reduction, n mod 4, y0, y1, tail): the reduction of
+    the array path in plain Python floats (only the branch the element takes)."""
+    if _high_word_float(x) >= _MEDIUM_BOUND:
+        x = math.fmod(x, _TWO_PI)
+    high = _high_word_float(x)
+    if high <= _PI_O_4_BOUND:
+        return x, 0, x, 0.0, False
+    fn = float(round(x * _INV_PIO2))  # round half to even, as np.rint
+    j = high >> 20
+    r = x - fn * _PIO2_1
+    w = fn * _PIO2_1T
+    y0 = r - w
+    if (j - (_high_word_float(y0) >> 20)) > 16:
+        r1 = r
+        w = fn * _PIO2_2
+        r = r1 - w
+        w = fn * _PIO2_2T - ((r1 - r) - w)
+        y0 = r - w
+        if (j - (_high_word_float(y0) >> 20)) > 49:
+            r2 = r
+            w = fn * _PIO2_3
+            r = r2 - w
+            w = fn * _PIO2_3T - ((r2 - r) - w)
+            y0 = r - w
+    return x, int(fn) & 3, y0, (r - y0) - w, True
+
+
+def _kernel_sin_float(y0: float, y1: float, tail: bool) -> float:
+    z = y0 * y0
+    w = z * z
+    r = _S[1] + z * (_S[2] + z * _S[3]) + z * w * (_S[4] + z * _S[5])
+    v = z * y0
+    return y0 - ((z * (0.5 * y1 - v * r) - y1) - v * _S[0]) if tail else y0 + v * (_S[0] + z * r)
+
+
+def _kernel_cos_float(y0: float, y1: float) -> float:
+    z = y0 * y0
+    w = z * z
+    r = z * (_C[0] + z * (_C[1] + z * _C[2])) + w * w * (_C[3] + z * (_C[4] + z * _C[5]))
+    hz = 0.5 * z
+    w = 1.0 - hz
+    return w + (((1.0 - w) - hz) + (z * r - y0 * y1))
+
+
 def _sin_cos_float(x: float, want_sin: bool) -> float:
     """sin or cos of one float in plain Python floats: the operations of the array path in the same
     order (only the branch each element takes), so the same bits without numpy's per-call overhead."""
     if not -_INF < x < _INF:
         return _NAN
-    if _high_word_float(x) >= _MEDIUM_BOUND:
-        x = math.fmod(x, _TWO_PI)
-    high = _high_word_float(x)
-    if high <= _PI_O_4_BOUND:
-        n, y0, y1, tail = 0, x, 0.0, False
-    else:
-        fn = float(round(x * _INV_PIO2))  # round half to even, as np.rint
-        j = high >> 20
-        r = x - fn * _PIO2_1
-        w = fn * _PIO2_1T
-        y0 = r - w
-        if (j - (_high_word_float(y0) >> 20)) > 16:
-            r1 = r
-            w = fn * _PIO2_2
-            r = r1 - w
-            w = fn * _PIO2_2T - ((r1 - r) - w)
-            y0 = r - w
-            if (j - (_high_word_float(y0) >> 20)) > 49:
-                r2 = r
-                w = fn * _PIO2_3
-                r = r2 - w
-                w = fn * _PIO2_3T - ((r2 - r) - w)
-                y0 = r - w
-        n, y1, tail = int(fn) & 3, (r - y0) - w, True
-    z = y0 * y0
-    w = z * z
+    x, n, y0, y1, tail = _reduce_float(x)
     if n in ((0, 2) if want_sin else (1, 3)):
-        r = _S[1] + z * (_S[2] + z * _S[3]) + z * w * (_S[4] + z * _S[5])
-        v = z * y0
-        part = y0 - ((z * (0.5 * y1 - v * r) - y1) - v * _S[0]) if tail else y0 + v * (_S[0] + z * r)
+        part = _kernel_sin_float(y0, y1, tail)
     else:
-        r = z * (_C[0] + z * (_C[1] + z * _C[2])) + w * w * (_C[3] + z * (_C[4] + z * _C[5]))
-        hz = 0.5 * z
-        w = 1.0 - hz
-        part = w + (((1.0 - w) - hz) + (z * r - y0 * y1))
+        part = _kernel_cos_float(y0, y1)
     if want_sin:
         if abs(x) < 2.0**-26:
             return x
         return part if n < 2 else -part
     return part if n in (0, 3) else -part
+
+
+def _sincos_float(x: float) -> tuple[float, float]:
+    """(sin x, cos x) of one float from one reduction: the bits of _sin_cos_float for each."""
+    if not -_INF < x < _INF:
+        return _NAN, _NAN
+    x, n, y0, y1, tail = _reduce_float(x)
+    sin_part, cos_part = _kernel_sin_float(y0, y1, tail), _kernel_cos_float(y0, y1)
+    sin_x = (sin_part, cos_part, -sin_part, -cos_part)[n]
+    cos_x = (cos_part, -sin_part, -cos_part, sin_part)[n]
+    return (x if abs(x) < 2.0**-26 else sin_x), cos_x
 
 
 def _sin_cos(x: Any, want_sin: bool) -> np.ndarray | float:
@@ -409,7 +435,9 @@ def _cos_block(a: np.ndarray) -> np.ndarray:
     return _sin_cos_block(a, False)
 
 
-def _sin_cos_block(a: np.ndarray, want_sin: bool) -> np.ndarray:
+def _reduced_parts(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """a -> (finite, x after the fmod pre-reduction, n mod 4, the sine and the cosine kernel of the
+    reduced argument): one reduction serves sin, cos and sincos."""
     finite = np.isfinite(a)
     xs = np.where(finite, a, 0.0)
     medium = _high_word(xs) < _MEDIUM_BOUND
@@ -420,15 +448,50 @@ def _sin_cos_block(a: np.ndarray, want_sin: bool) -> np.ndarray:
     n = np.where(small, 0, n) & 3
     y0 = np.where(small, xs, y0)
     y1 = np.where(small, 0.0, y1)
-    sin_part = _kernel_sin(y0, y1, ~small)
-    cos_part = _kernel_cos(y0, y1)
-    if want_sin:
-        out = np.choose(n, [sin_part, cos_part, -sin_part, -cos_part])
-        out = np.where(np.abs(xs) < 2.0**-26, xs, out)  # sin(x) = x, keeps the sign of zero
-    else:
-        out = np.choose(n, [cos_part, -sin_part, -cos_part, sin_part])
-    out = np.where(finite, out, _NAN)
-    return out
+    return finite, xs, n, _kernel_sin(y0, y1, ~small), _kernel_cos(y0, y1)
+
+
+def _sin_of_parts(finite, xs, n, sin_part, cos_part) -> np.ndarray:
+    out = np.choose(n, [sin_part, cos_part, -sin_part, -cos_part])
+    out = np.where(np.abs(xs) < 2.0**-26, xs, out)  # sin(x) = x, keeps the sign of zero
+    return np.where(finite, out, _NAN)
+
+
+def _cos_of_parts(finite, xs, n, sin_part, cos_part) -> np.ndarray:
+    out = np.choose(n, [cos_part, -sin_part, -cos_part, sin_part])
+    return np.where(finite, out, _NAN)
+
+
+def _sin_cos_block(a: np.ndarray, want_sin: bool) -> np.ndarray:
+    parts = _reduced_parts(a)
+    return _sin_of_parts(*parts) if want_sin else _cos_of_parts(*parts)
+
+
+def _sincos_block(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    parts = _reduced_parts(a)
+    return _sin_of_parts(*parts), _cos_of_parts(*parts)
+
+
+def sincos(x: Any) -> tuple[np.ndarray, np.ndarray] | tuple[float, float]:
+    """(sin(x), cos(x)) from one range reduction: the same bits as `sin(x)` and `cos(x)` called apart,
+    for about the cost of one of them. Arrays give two float64 arrays of x's shape, scalars two floats."""
+    if isinstance(x, (float, int)) and not isinstance(x, bool):
+        return _sincos_float(float(x))
+    a, scalar = _as_float64(x)
+    if scalar:
+        return _sincos_float(float(a))
+    if a.size <= FEW:
+        pairs = [_sincos_float(v) for v in a.reshape(-1).tolist()]
+        return (np.array([p[0] for p in pairs], dtype=np.float64).reshape(a.shape),
+                np.array([p[1] for p in pairs], dtype=np.float64).reshape(a.shape))
+    with np.errstate(all="ignore"):
+        if a.size <= BLOCK:
+            return _sincos_block(a)
+        flat = a.reshape(-1)
+        sin_out, cos_out = np.empty(flat.shape), np.empty(flat.shape)
+        for start in range(0, flat.size, BLOCK):
+            sin_out[start:start + BLOCK], cos_out[start:start + BLOCK] = _sincos_block(flat[start:start + BLOCK])
+        return sin_out.reshape(a.shape), cos_out.reshape(a.shape)
 
 
 def sin(x: Any) -> np.ndarray | float:

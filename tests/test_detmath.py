@@ -221,6 +221,31 @@ def test_scalar_sin_and_cos_paths_equal_the_array_path():
         assert isinstance(fn(1.0), float) and isinstance(fn(2), float)
 
 
+def test_sincos_gives_the_bits_of_sin_and_cos_apart():
+    """One reduction for both: the same bits as sin(x) and cos(x) called apart, through the block path
+    (more than one BLOCK), the small-array path, 2-D arrays and scalars, on the angles of the scalar test."""
+    u = draws(32, 60_000, 0.0, 1.0)
+    near_half_pi = np.round(-2000.0 + 4000.0 * u[:20_000]) * (math.pi / 2)
+    x = np.concatenate([-10.0 + 20.0 * u[20_000:40_000], -1e7 + 2e7 * u[40_000:50_000], near_half_pi,
+                        1e-9 * u[50_000:] - 5e-10, np.array(SPECIALS)])
+    assert x.size > detmath.BLOCK
+    s, c = detmath.sincos(x)
+    assert np.array_equal(ordered(s), ordered(detmath.sin(x)), equal_nan=True)
+    assert np.array_equal(ordered(c), ordered(detmath.cos(x)), equal_nan=True)
+    grid = x[:60].reshape(6, 10)
+    s2, c2 = detmath.sincos(grid)
+    assert s2.shape == (6, 10) and np.array_equal(ordered(s2), ordered(detmath.sin(grid)), equal_nan=True)
+    assert np.array_equal(ordered(c2), ordered(detmath.cos(grid)), equal_nan=True)
+    few = np.array(SPECIALS[:detmath.FEW])
+    s3, c3 = detmath.sincos(few)
+    assert np.array_equal(ordered(s3), ordered(detmath.sin(few)), equal_nan=True)
+    assert np.array_equal(ordered(c3), ordered(detmath.cos(few)), equal_nan=True)
+    for v in (*SPECIALS, *x[::997].tolist()):
+        sv, cv = detmath.sincos(v)
+        assert isinstance(sv, float) and same_float(sv, detmath.sin(v)) and same_float(cv, detmath.cos(v)), v
+    assert detmath.sincos(np.float64(0.5)) == (detmath.sin(0.5), detmath.cos(0.5))
+
+
 DISPATCH_PROBE = r"""
 import hashlib, json
 import numpy as np
@@ -241,6 +266,7 @@ out = {
     "detmath.exp": h(detmath.exp(e)), "detmath.log": h(detmath.log(p)),
     "detmath.atan2": h(detmath.atan2(y, x)), "detmath.wrap_angle": h(detmath.wrap_angle(1e3 * y)),
     "detmath.sin": h(detmath.sin(1e3 * y)), "detmath.cos": h(detmath.cos(1e3 * y)),
+    "detmath.sincos": h(np.concatenate(detmath.sincos(1e3 * y))),
     "R250.normal_array": h(rng.normal_array(200_001)), "R250.uniform_array": h(rng.uniform_array(1000)),
     "R250.normal": h([rng.normal(0.5, 2.0) for _ in range(1001)]),
     "detmath.sin scalar": h([detmath.sin(v) for v in (1e3 * y[:3000]).tolist()]),
