@@ -78,7 +78,8 @@ class AMCL:
             usable &= z < lay.max_m                       # max-range readings carry no endpoint
             ox, oy = sensor_origins(poses, lay)
             angle = poses[:, 2:3] + lay.yaw_rad[None, :]
-            ex, ey = ox + z[None, :] * detmath.cos(angle), oy + z[None, :] * detmath.sin(angle)
+            sin_a, cos_a = detmath.sincos(angle)
+            ex, ey = ox + z[None, :] * cos_a, oy + z[None, :] * sin_a
             d = self.field.lookup(ex, ey)
             p = c.z_hit * detmath.exp(-(d * d) / (2.0 * c.sigma_hit_m ** 2)) + c.z_rand / lay.max_m[None, :]
         else:
@@ -179,7 +180,8 @@ class AMCL:
         total = wn.sum()
         x = float((wn * p[:, 0]).sum() / total)
         y = float((wn * p[:, 1]).sum() / total)
-        theta = float(detmath.atan2((wn * detmath.sin(p[:, 2])).sum(), (wn * detmath.cos(p[:, 2])).sum()))
+        sin_t, cos_t = detmath.sincos(p[:, 2])
+        theta = float(detmath.atan2((wn * sin_t).sum(), (wn * cos_t).sum()))
         de = np.sqrt((p[:, 0] - x) ** 2 + (p[:, 1] - y) ** 2)
         spread = float((w * de).sum() / w.sum())
         grouped = float((w * (de <= radius)).sum() / w.sum())

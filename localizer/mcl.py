@@ -148,12 +148,19 @@ class ThesisMCL:
             margin = p.filter_margin_m + p.filter_margin_frac * simulated
             excess = (np.abs(gap) if relative else gap) - margin
             disagree = excess > 0
-            if relative and p.tracking_filter_max_sensors < disagree.shape[1]:
-                rank = np.argsort(np.argsort(-excess, axis=1, kind="stable"), axis=1, kind="stable")
-                disagree &= rank < p.tracking_filter_max_sensors
-            used &= ~(disagree & selected[:, None])
-        diff = np.where(used, real[None, :] - simulated, 0.0)
-        w = np.sqrt((diff * diff).sum(axis=1))
+            disagree &= selected[:, None]
+            cap = p.tracking_filter_max_sensors
+            if relative and cap < disagree.shape[1]:
+                # the largest disagreements first: only rows with more than `cap` of them change
+                over = np.flatnonzero(np.count_nonzero(disagree, axis=1) > cap)
+                if over.size:
+                    rank = np.argsort(np.argsort(-excess[over], axis=1, kind="stable"), axis=1, kind="stable")
+                    disagree[over] &= rank < cap
+            used &= ~disagree
+        diff = real[None, :] - simulated
+        np.copyto(diff, 0.0, where=~used)
+        np.multiply(diff, diff, out=diff)
+        w = np.sqrt(diff.sum(axis=1))
         w_max = np.sqrt(np.where(used, self._span2[None, :], 0.0).sum(axis=1))
         ok = (w_max > 0) & self.inside.is_free(poses[:, :2])
         sim = np.where(ok, 1.0 - w / np.where(w_max > 0, w_max, 1.0), 0.0)
@@ -179,15 +186,17 @@ class ThesisMCL:
         p = self.params
         readings_m = np.asarray(readings_m, dtype=np.float64)
         sim, used, simulated = self.similarity(readings_m, self.particles[:, :3], self.particles[:, 3])
-        order = np.argsort(-sim, kind="stable")
-        particles = np.column_stack([self.particles[order, :3], sim[order]])
-        used, simulated = used[order], simulated[order]
-        chosen = self.resample(particles[:, 3])
-        particles, used, simulated = particles[chosen], used[chosen], simulated[chosen]
-        order = np.argsort(-particles[:, 3], kind="stable")
-        particles, used, simulated = particles[order], used[order], simulated[order]
+        # sort by similarity, resample, sort again: the three permutations composed into one index
+        index = np.argsort(-sim, kind="stable")
+        index = index[self.resample(sim[index])]
+        index = index[np.argsort(-sim[index], kind="stable")]
+        particles = np.empty((index.shape[0], 4))
+        np.take(self.particles[:, :3], index, axis=0, out=particles[:, :3])
+        np.take(sim, index, out=particles[:, 3])
+        best = int(index[0])
+        used_best, simulated_best = used[best], simulated[best]
         best_pose, best_probability = particles[0, :3].copy(), float(particles[0, 3])
-        filtered = np.flatnonzero(np.isfinite(readings_m) & ~used[0])
+        filtered = np.flatnonzero(np.isfinite(readings_m) & ~used_best)
         relocalized = best_probability < p.relocalize_below
         if relocalized:
             k = int(round(p.relocalize_fraction * particles.shape[0]))
@@ -200,9 +209,9 @@ class ThesisMCL:
         ox, oy = sensor_origins(best_pose[None, :], self.model.layout)
         angle = best_pose[2] + self.model.layout.yaw_rad[filtered]
         hits = readings_m[filtered]
-        points = np.column_stack([ox[0, filtered] + hits * detmath.cos(angle),
-                                  oy[0, filtered] + hits * detmath.sin(angle)])
-        longer = hits > simulated[0, filtered]
+        sin_a, cos_a = detmath.sincos(angle)
+        points = np.column_stack([ox[0, filtered] + hits * cos_a, oy[0, filtered] + hits * sin_a])
+        longer = hits > simulated_best[filtered]
         return Update(best_pose, best_probability, spread, grouped, relocalized, filtered.astype(np.int64),
                       hits, points.reshape(-1, 2), longer)
 

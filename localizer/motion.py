@@ -44,19 +44,23 @@ def move(particles: np.ndarray, encoders: Mapping[str, float], dt_s: float, kin:
         steer = float(encoders["steer_rad"])
         d = distance * (1.0 + kin.noise_distance * noise[0])
         s = steer * (1.0 + kin.noise_turn * noise[1])
-        dtheta = d * detmath.sin(s) / (detmath.cos(s) * kin.wheelbase_m)
+        sin_s, cos_s = detmath.sincos(s)
+        dtheta = d * sin_s / (cos_s * kin.wheelbase_m)
         # rear axle = pose - rear_axle_x_m along the heading; the pivot follows the bicycle model
         rx, ry = particles[:, 0], particles[:, 1]
         if kin.rear_axle_x_m:
-            rx = rx - kin.rear_axle_x_m * detmath.cos(theta)
-            ry = ry - kin.rear_axle_x_m * detmath.sin(theta)
+            sin_t, cos_t = detmath.sincos(theta)
+            rx = rx - kin.rear_axle_x_m * cos_t
+            ry = ry - kin.rear_axle_x_m * sin_t
         mid = theta + 0.5 * dtheta
-        rx = rx + d * detmath.cos(mid)
-        ry = ry + d * detmath.sin(mid)
+        sin_mid, cos_mid = detmath.sincos(mid)
+        rx = rx + d * cos_mid
+        ry = ry + d * sin_mid
         new_theta = theta + dtheta
         if kin.rear_axle_x_m:
-            rx = rx + kin.rear_axle_x_m * detmath.cos(new_theta)
-            ry = ry + kin.rear_axle_x_m * detmath.sin(new_theta)
+            sin_n, cos_n = detmath.sincos(new_theta)
+            rx = rx + kin.rear_axle_x_m * cos_n
+            ry = ry + kin.rear_axle_x_m * sin_n
         out[:, 0], out[:, 1] = rx, ry
     else:
         left = float(encoders["left_mps"]) * dt_s
@@ -65,8 +69,9 @@ def move(particles: np.ndarray, encoders: Mapping[str, float], dt_s: float, kin:
         d = d0 * (1.0 + kin.noise_distance * noise[0])
         dtheta = dth0 + kin.noise_turn * (abs(right - left) / kin.track_m) * noise[1]
         mid = theta + 0.5 * dtheta
-        out[:, 0] = particles[:, 0] + d * detmath.cos(mid)
-        out[:, 1] = particles[:, 1] + d * detmath.sin(mid)
+        sin_mid, cos_mid = detmath.sincos(mid)
+        out[:, 0] = particles[:, 0] + d * cos_mid
+        out[:, 1] = particles[:, 1] + d * sin_mid
         new_theta = theta + dtheta
     out[:, 0] += kin.noise_xy_m * noise[2]
     out[:, 1] += kin.noise_xy_m * noise[3]

@@ -75,7 +75,8 @@ class SensorLayout:
 
 def sensor_origins(poses: np.ndarray, layout: SensorLayout) -> tuple[np.ndarray, np.ndarray]:
     """(N, 3) poses (x_m, y_m, theta_rad) -> sensor origins x, y of shape (N, S) in metres."""
-    c, s = detmath.cos(poses[:, 2])[:, None], detmath.sin(poses[:, 2])[:, None]
+    s, c = detmath.sincos(poses[:, 2])
+    s, c = s[:, None], c[:, None]
     ox = poses[:, 0:1] + c * layout.x_m[None, :] - s * layout.y_m[None, :]
     oy = poses[:, 1:2] + s * layout.x_m[None, :] + c * layout.y_m[None, :]
     return ox, oy
@@ -91,7 +92,7 @@ def cast_segments(ox: np.ndarray, oy: np.ndarray, angle_rad: np.ndarray, segment
         return out
     ax, ay = segments_m[:, 0][None, :], segments_m[:, 1][None, :]
     ex, ey = (segments_m[:, 2] - segments_m[:, 0])[None, :], (segments_m[:, 3] - segments_m[:, 1])[None, :]
-    dxs, dys = detmath.cos(angle_rad), detmath.sin(angle_rad)
+    dys, dxs = detmath.sincos(angle_rad)
     step = max(1, chunk // segments_m.shape[0])
     for a in range(0, n, step):
         b = min(n, a + step)
@@ -137,7 +138,7 @@ class RangeTable:
         plane = np.empty((self.nx, self.ny))
         for k in range(self.n_theta):
             angle = k * TWO_PI / self.n_theta
-            dx, dy = float(detmath.cos(angle)), float(detmath.sin(angle))
+            dy, dx = detmath.sincos(angle)
             plane.fill(cap)
             for ax, ay, bx, by in segments:
                 ex, ey = bx - ax, by - ay
@@ -174,6 +175,46 @@ class RangeTable:
         index = (np.where(inside, ix, 0) * self.ny + np.where(inside, iy, 0)) * self.n_theta + k
         return np.where(inside, self._flat[index] / MM_PER_M, 0.0)
 
+    def lookup_sensors(self, ox: np.ndarray, oy: np.ndarray, ray_sensor: np.ndarray, angle_rad: np.ndarray,
+                       scratch: "Scratch") -> np.ndarray:
+        """Sensor origins (N, S), the (R,) sensor of each ray and ray angles (N, R) -> (N, R) distances in
+        metres, the bits of `lookup` on the rays' origins: the cell is found once per sensor, not per ray.
+        The result lives in `scratch` (overwritten by the next call)."""
+        ix = np.floor((ox - self.origin_m[0]) / self.cell_m).astype(np.int64)
+        iy = np.floor((oy - self.origin_m[1]) / self.cell_m).astype(np.int64)
+        inside = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny)
+        everywhere = bool(inside.all())
+        if not everywhere:
+            ix, iy = np.where(inside, ix, 0), np.where(inside, iy, 0)
+        cell = (ix * self.ny + iy) * self.n_theta
+        shape = angle_rad.shape
+        k_float, index = scratch.get("k_float", shape, np.float64), scratch.get("index", shape, np.int64)
+        np.multiply(angle_rad, self.n_theta / TWO_PI, out=k_float)
+        np.add(k_float, 0.5, out=k_float)
+        np.floor(k_float, out=k_float)
+        index[...] = k_float
+        np.remainder(index, self.n_theta, out=index)
+        np.add(index, cell[:, ray_sensor], out=index)
+        mm, out = scratch.get("mm", shape, np.uint16), scratch.get("distance_m", shape, np.float64)
+        np.take(self._flat, index, out=mm)
+        np.divide(mm, MM_PER_M, out=out)
+        if not everywhere:
+            np.copyto(out, 0.0, where=~inside[:, ray_sensor])
+        return out
+
+
+class Scratch:
+    """Work arrays kept between calls, one per name, reallocated only when the shape or dtype changes."""
+
+    def __init__(self) -> None:
+        self._arrays: dict[str, np.ndarray] = {}
+
+    def get(self, name: str, shape: tuple, dtype) -> np.ndarray:
+        array = self._arrays.get(name)
+        if array is None or array.shape != shape or array.dtype != dtype:
+            array = self._arrays[name] = np.empty(shape, dtype=dtype)
+        return array
+
 
 _TABLE_CACHE: dict[tuple, RangeTable] = {}
 
@@ -209,6 +250,9 @@ class SensorModel:
         self._starts = layout.ray_starts
         self._ray_max = layout.max_m[self._ray_sensor]
         self.table = cached_table(self.segments_m, bounds_m, self.max_m, cell_m, n_theta) if method == "table" else None
+        self._scratch = Scratch()
+        counts = np.unique(layout.n_rays)
+        self._rays_each = int(counts[0]) if counts.shape[0] == 1 else None  # every sensor's ray count, if equal
 
     @property
     def memory_bytes(self) -> int:
@@ -221,28 +265,45 @@ class SensorModel:
     def rays(self, poses: np.ndarray, spread: np.ndarray | None = None) -> np.ndarray:
         """(N, 3) poses -> (N, R) ray lengths in metres (capped at each sensor's max range). spread (N, R) in
         [0, 1), when given, places every ray at random in its sensor's cone instead of at its part's centre."""
+        return self._ray_lengths(poses, spread).copy()
+
+    def _ray_lengths(self, poses: np.ndarray, spread: np.ndarray | None = None) -> np.ndarray:
+        """`rays` in a work array of this model (overwritten by the next call)."""
         poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
         ox, oy = sensor_origins(poses, self.layout)
-        rx, ry = ox[:, self._ray_sensor], oy[:, self._ray_sensor]
+        rs = self._ray_sensor
         if spread is None:
             angle = poses[:, 2:3] + self._ray_offset[None, :]
         else:
-            lay, rs = self.layout, self._ray_sensor
+            lay = self.layout
             angle = poses[:, 2:3] + lay.yaw_rad[rs][None, :] + (spread - 0.5) * lay.aperture_rad[rs][None, :]
         if self.table is not None:
-            out = self.table.lookup(rx, ry, angle)
+            out = self.table.lookup_sensors(ox, oy, rs, angle, self._scratch)
         else:
+            rx, ry = ox[:, rs], oy[:, rs]
             out = cast_segments(rx.ravel(), ry.ravel(), angle.ravel(), self.segments_m, self.max_m).reshape(rx.shape)
         if self.extra_segments_m.shape[0]:
+            rx, ry = ox[:, rs], oy[:, rs]
             extra = cast_segments(rx.ravel(), ry.ravel(), angle.ravel(), self.extra_segments_m, self.max_m)
-            out = np.minimum(out, extra.reshape(rx.shape))
-        return np.minimum(out, self._ray_max[None, :])
+            np.minimum(out, extra.reshape(rx.shape), out=out)
+        return np.minimum(out, self._ray_max[None, :], out=out)
+
+    def _shortest(self, rays: np.ndarray) -> np.ndarray:
+        """(N, R) ray lengths -> (N, S) the shortest of each sensor's rays (a new array). With equal ray
+        counts, a running np.minimum over strided views: the same values as np.minimum.reduceat, faster."""
+        k = self._rays_each
+        if k is None or k == 1:
+            return np.minimum.reduceat(rays, self._starts, axis=1)
+        per_sensor = rays.reshape(rays.shape[0], -1, k)
+        out = np.minimum(per_sensor[:, :, 0], per_sensor[:, :, 1])
+        for j in range(2, k):
+            np.minimum(out, per_sensor[:, :, j], out=out)
+        return out
 
     def simulate(self, poses: np.ndarray) -> np.ndarray:
         """(N, 3) poses -> (N, S) simulated readings in metres: min over each sensor's rays, in [min_m, max_m]."""
-        rays = self.rays(poses)
-        readings = np.minimum.reduceat(rays, self._starts, axis=1)
-        return np.clip(readings, self.layout.min_m[None, :], self.layout.max_m[None, :])
+        readings = self._shortest(self._ray_lengths(poses))
+        return np.clip(readings, self.layout.min_m[None, :], self.layout.max_m[None, :], out=readings)
 
     def sense(self, poses: np.ndarray, rng) -> np.ndarray:
         """(N, 3) poses -> (N, S) readings as the robot's sensors would give them there: each ray at random in
@@ -251,7 +312,7 @@ class SensorModel:
         poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
         n, lay = poses.shape[0], self.layout
         spread = np.asarray(rng.uniform_array(n * self.n_rays), dtype=np.float64).reshape(n, self.n_rays)
-        shortest = np.minimum.reduceat(self.rays(poses, spread), self._starts, axis=1)
+        shortest = self._shortest(self._ray_lengths(poses, spread))
         normals = np.asarray(rng.normal_array(n * lay.n_sensors, 0.0, 1.0), dtype=np.float64).reshape(n, lay.n_sensors)
         seen = shortest < lay.max_m[None, :]
         noisy = shortest + normals * (lay.error[None, :] * shortest + lay.abs_error_m[None, :])
