@@ -112,18 +112,27 @@ class RangeTable:
     """Precomputed ray lengths over (x, y, theta): table[ix, iy, k] = distance in mm (uint16) from the centre
     of cell (ix, iy) along angle k * 2π / n_theta to the first wall, capped at max_m.
 
-    Built exactly (the distance is linear in the cell centre for a fixed angle and segment), once per map.
+    Built exactly (the distance is linear in the cell centre for a fixed angle and segment), once per map;
+    with disk_cache, read from (or kept in) the on-disk cache of localizer.table_cache instead.
+    cache_status: "hit" (read from disk), "built" (built and kept) or "off" (built, not kept).
     """
 
     def __init__(self, segments_m: np.ndarray, bounds_m: tuple[float, float, float, float], max_m: float,
-                 cell_m: float = 0.01, n_theta: int = 360):
+                 cell_m: float = 0.01, n_theta: int = 360, disk_cache: bool = False):
         if max_m * MM_PER_M >= 65535:
             raise ValueError(f"max range {max_m} m does not fit the uint16 millimetre table (< 65.5 m)")
         self.cell_m, self.n_theta, self.max_m = float(cell_m), int(n_theta), float(max_m)
         self.origin_m = (float(bounds_m[0]), float(bounds_m[1]))
         self.nx = max(1, int(math.ceil((bounds_m[2] - bounds_m[0]) / cell_m)))
         self.ny = max(1, int(math.ceil((bounds_m[3] - bounds_m[1]) / cell_m)))
-        self.table = self._build(np.asarray(segments_m, dtype=np.float64))
+        segments = np.asarray(segments_m, dtype=np.float64)
+        if disk_cache:
+            from localizer.table_cache import load_or_build
+            self.table, self.cache_status = load_or_build(
+                segments, bounds_m, self.max_m, self.cell_m, self.n_theta, (self.nx, self.ny, self.n_theta),
+                lambda: self._build(segments), RangeTable._build)
+        else:
+            self.table, self.cache_status = self._build(segments), "off"
         self._flat = self.table.reshape(-1)
 
     @property
@@ -220,13 +229,14 @@ _TABLE_CACHE: dict[tuple, RangeTable] = {}
 
 
 def cached_table(segments_m: np.ndarray, bounds_m: tuple, max_m: float, cell_m: float, n_theta: int) -> RangeTable:
-    """A RangeTable shared by every model on the same geometry and resolution in this process."""
+    """A RangeTable shared by every model on the same geometry and resolution in this process, read from
+    the disk cache when an earlier run kept it (localizer.table_cache)."""
     import hashlib
     key = (hashlib.sha256(np.ascontiguousarray(segments_m).tobytes()).hexdigest(), tuple(bounds_m),
            float(max_m), float(cell_m), int(n_theta))
     table = _TABLE_CACHE.get(key)
     if table is None:
-        table = _TABLE_CACHE[key] = RangeTable(segments_m, bounds_m, max_m, cell_m, n_theta)
+        table = _TABLE_CACHE[key] = RangeTable(segments_m, bounds_m, max_m, cell_m, n_theta, disk_cache=True)
     return table
 
 
