@@ -4,7 +4,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-import ezdxf
 import numpy as np
 
 from bus.errors import ScenarioError
@@ -20,6 +19,7 @@ UNIT_NAMES = {"mm": 4, "cm": 5, "m": 6}
 
 
 def _read(path: Path, field: str):
+    import ezdxf  # here, not at import: the roles that only look this module up do not load ezdxf
     file = str(path)
     if not Path(path).is_file():
         raise ScenarioError(file, field, "file not found", "check the file name in the scenario's [maps] section")

@@ -15,9 +15,10 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 BENCHES = ("stack", "clock", "world", "localizer", "recorder", "r250", "detmath", "planner")
 
 
-def _scenario(args) -> "Scenario":  # noqa: F821 - imported lazily to keep `simrob --help` fast
+def _scenario(args, check=None) -> "Scenario":  # noqa: F821 - imported lazily to keep `simrob --help` fast
+    """The scenario of the command line; `check`: the roles whose checks run (None: all)."""
     from scenarios.loader import load_scenario
-    return load_scenario(args.scenario).with_overrides(seed=args.seed, ticks=args.ticks)
+    return load_scenario(args.scenario, check).with_overrides(seed=args.seed, ticks=args.ticks)
 
 
 def default_run_id(scenario) -> str:
@@ -165,7 +166,7 @@ def cmd_node(args) -> int:
     from bus.conductor import RECORDER
     from bus.process import run_recorder, run_role
 
-    scenario = _scenario(args)
+    scenario = _scenario(args, check=() if args.role == RECORDER else (args.role,))  # the others: checked by the launcher
     run_id = args.run_id or default_run_id(scenario)
     credentials = Path(args.credentials) if args.credentials else None
     if args.role == RECORDER:
@@ -239,7 +240,7 @@ def cmd_router(args) -> int:
     from bus.keys import RunKeys
     from bus.process import own_password
 
-    scenario = _scenario(args)
+    scenario = _scenario(args, check=())
     run_id = args.run_id or default_run_id(scenario)
     credentials = Path(args.credentials)
     acl = None if args.no_acl else access_control(RunKeys(run_id), list(scenario.role_names))
@@ -259,7 +260,7 @@ def cmd_router(args) -> int:
 
 def cmd_conductor(args) -> int:
     from bus.process import run_conductor
-    scenario = _scenario(args)
+    scenario = _scenario(args, check=())
     run_id = args.run_id or default_run_id(scenario)
     summary = run_conductor(scenario, args.connect, run_id, Path(args.credentials) if args.credentials else None,
                             record=not args.no_record, missing_timeout_s=args.timeout,

@@ -6,7 +6,7 @@ import math
 import tomllib
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any
+from typing import Any, Collection
 
 from bus.errors import ScenarioError
 from bus.foreign import RustRole, is_rust
@@ -149,8 +149,9 @@ def _parse_events(file: str, items: Any, dt_s: float) -> list[Event]:
     return events
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load and fully validate a scenario (every role's `check` runs). Raises ScenarioError."""
+def load_scenario(name_or_path: str | Path, check: Collection[str] | None = None) -> Scenario:
+    """Load and validate a scenario: every role's `check` runs, or only those of the roles named in `check`
+    (a process that runs one role of a scenario already checked elsewhere). Raises ScenarioError."""
     path = scenario_path(name_or_path)
     file = str(path)
     try:
@@ -170,5 +171,6 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                         roles=tuple(spec for spec, _ in roles), events=tuple(events),
                         sections=MappingProxyType(sections), description=run["description"])
     for spec, cls in roles:
-        cls.check(scenario, spec)
+        if check is None or spec.name in check:
+            cls.check(scenario, spec)
     return scenario

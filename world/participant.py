@@ -49,7 +49,7 @@ values (2 actuator, n_sensors range errors, 2 encoder), then one uniform per ray
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from shapely.geometry import Polygon
@@ -60,10 +60,11 @@ from scenarios.robot import RobotConfig, robot_config
 from world import kinematics, shapes
 from world.config import WORLD_ACTIONS, ObjectSpec, WorldConfig, parse_edit, parse_world
 from world.doors import DoorSpec, load_doors
-from world.environment import Environment
-from world.importers import mesh_solid, plan_solids, ros_map_solid
 from world.movers import MoverPath
 from world.sensors import RangeModel
+
+if TYPE_CHECKING:  # trimesh, Embree and ezdxf load when a world is built, not when the role is looked up
+    from world.environment import Environment
 
 
 def object_solid(spec: ObjectSpec, section_z_m: float, field: str) -> shapes.Solid:
@@ -77,11 +78,14 @@ def object_solid(spec: ObjectSpec, section_z_m: float, field: str) -> shapes.Sol
             return shapes.prism(np.asarray(spec.points), 0.0, spec.height_m)
         except ValueError as exc:
             raise ScenarioError(spec.name, f"{field}.points", str(exc), "give a simple polygon") from exc
+    from world.importers import mesh_solid
     return mesh_solid(spec.file, field, section_z_m)
 
 
 def build_environment(config: WorldConfig, robot: RobotConfig) -> tuple[Environment, dict[str, MoverPath]]:
     """The world at time 0: plan walls and furniture, ROS map, mesh, named objects and movers."""
+    from world.environment import Environment
+    from world.importers import mesh_solid, plan_solids, ros_map_solid
     env = Environment()
     section_z = robot.height_m / 2
     if config.plan is not None:
