@@ -7,8 +7,7 @@ from bus.node import Node
 from bus.participant import Context, Participant
 from bus.r250 import stream_for
 from bus.transport import Transport
-from scenarios.loader import import_impl
-from scenarios.model import RoleSpec, Scenario
+from bus.scenario import RoleSpec, Scenario, import_impl
 
 
 def make_participant(scenario: Scenario, spec: RoleSpec, impl: str | None = None) -> tuple[Participant, Context]:

@@ -12,7 +12,7 @@ from bus.assembly import make_node
 from bus.keys import RunKeys
 from bus.record_node import RecordNode, TickSink
 from bus.transport import InprocHub
-from scenarios.model import Scenario
+from bus.scenario import Scenario
 
 Observer = Callable[[int, dict[str, Any]], None]
 

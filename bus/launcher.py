@@ -15,7 +15,7 @@ from bus.foreign import is_rust, rust_node_command
 from bus.inproc import RunResult
 from bus.process import free_port, run_conductor, wait_for_port
 from bus.timing import LOG_PREFIX
-from scenarios.model import Scenario
+from bus.scenario import Scenario
 
 STOP_GRACE_S = 10.0
 STACK_FILE = "stack.json"

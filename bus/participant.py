@@ -8,7 +8,7 @@ from bus.errors import SimulationError
 
 if TYPE_CHECKING:  # pragma: no cover
     from bus.r250 import R250
-    from scenarios.model import RoleSpec, Scenario
+    from bus.scenario import RoleSpec, Scenario
 
 
 @dataclass

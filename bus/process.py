@@ -16,7 +16,7 @@ from bus.loop import EventLoop
 from bus.record_node import RecordNode, TickSink
 from bus.timing import LOG_PREFIX
 from bus.zenoh_transport import ZenohTransport
-from scenarios.model import Scenario
+from bus.scenario import Scenario
 
 
 TAKEOVER_TIMEOUT_S = 60.0

@@ -1,7 +1,6 @@
 """Find, parse and validate scenario TOML files into `Scenario` objects."""
 from __future__ import annotations
 
-import importlib
 import math
 import tomllib
 from pathlib import Path
@@ -9,10 +8,9 @@ from types import MappingProxyType
 from typing import Any, Collection
 
 from bus.errors import ScenarioError
-from bus.foreign import RustRole, is_rust
 from bus.keys import valid_name
 from bus.participant import Participant
-from scenarios.model import Event, RoleSpec, Scenario
+from bus.scenario import Event, RoleSpec, Scenario, import_impl
 
 SCENARIOS_DIR = Path(__file__).resolve().parent
 _RUN_FIELDS = {"name": str, "seed": int, "dt_s": float, "ticks": int, "description": str}
@@ -47,26 +45,6 @@ def scenario_path(name_or_path: str | Path) -> Path:
 def list_scenarios() -> list[str]:
     """Names of the scenarios shipped in this package."""
     return sorted(p.parent.name for p in SCENARIOS_DIR.glob("*/scenario.toml"))
-
-
-def import_impl(impl: str, file: str, field: str) -> type[Participant]:
-    """'module:Class' -> the Participant subclass, or a ScenarioError naming the field ('rust:<name>': RustRole)."""
-    if is_rust(impl):
-        return RustRole
-    module_name, sep, class_name = impl.partition(":")
-    if not sep or not module_name or not class_name:
-        raise ScenarioError(file, field, f"{impl!r} is not of the form 'module:Class'",
-                            "write e.g. impl = \"world.participant:World\"")
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise ScenarioError(file, field, f"module {module_name!r} cannot be imported ({exc})",
-                            "check the module path") from exc
-    cls = getattr(module, class_name, None)
-    if not (isinstance(cls, type) and issubclass(cls, Participant)):
-        raise ScenarioError(file, field, f"{impl!r} is not a Participant subclass",
-                            "name a class that derives from bus.participant.Participant")
-    return cls
 
 
 def _typed(file: str, field: str, value: Any, kind: type) -> Any:
