@@ -70,6 +70,7 @@ class LocalizerConfig:
     table_memory_mb: float = 256.0
     clearance_m: float | None = None
     wall_thickness_m: float = 0.0
+    particles_period: int = 10      # ticks between two publications of localizer/particles
     # amcl
     sigma_hit_m: float = 0.05
     z_hit: float = 0.9

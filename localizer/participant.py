@@ -69,7 +69,8 @@ class Localizer(Participant):
     Entries: estimate {x_m, y_m, theta_rad, probability, dispersion_m, grouped, localized, cycles_localized};
     filtered {sensors (k,) int64, readings_m (k,), points (k, 2), longer (k,) bool: the reading was longer
     than the map predicts, i.e. a mapped wall is missing, rather than shorter, an unmapped obstacle};
-    particles (≤ 500, 4) x, y, θ, probability;
+    particles (≤ 500, 4) x, y, θ, probability, written at the ticks that are multiples of particles_period
+    (default 10: the particle set is most of a recording's bytes);
     dropped: readings and encoder values rejected as malformed or non-finite so far.
 
     Reads functional/map_updates = {"version": int, "ops": [op, ...]}: the full list of edits since the
@@ -218,9 +219,9 @@ class Localizer(Participant):
             self.last = {"pose": u.pose, "probability": u.probability, "dispersion_m": u.dispersion_m,
                          "grouped": u.grouped, "filtered": u.filtered, "readings": u.filtered_readings_m,
                          "points": u.filtered_points_m, "longer": u.filtered_longer}
-        return self._entries()
+        return self._entries(tick)
 
-    def _entries(self) -> dict[str, Any]:
+    def _entries(self, tick: int) -> dict[str, Any]:
         particles = self.filter.particles
         if self.last is None:
             best = int(np.argmax(particles[:, 3]))
@@ -229,16 +230,18 @@ class Localizer(Participant):
                     "readings": np.zeros(0), "points": np.zeros((0, 2)), "longer": np.zeros(0, dtype=bool)}
         else:
             last = self.last
-        return {
+        entries = {
             "estimate": estimate_entry(last["pose"], last["probability"], last["dispersion_m"], last["grouped"],
                                        self.filter.tracker),
             "filtered": {"sensors": np.asarray(last["filtered"], dtype=np.int64),
                          "readings_m": np.asarray(last["readings"], dtype=np.float64),
                          "points": np.asarray(last["points"], dtype=np.float64).reshape(-1, 2),
                          "longer": np.asarray(last["longer"], dtype=bool)},
-            "particles": decimate(particles, PARTICLE_ROWS),
             "dropped": int(self.dropped),
         }
+        if tick % self.config.particles_period == 0:
+            entries["particles"] = decimate(particles, PARTICLE_ROWS)
+        return entries
 
     # --- checkpoint -----------------------------------------------------------------------------
     def state(self) -> dict[str, Any]:

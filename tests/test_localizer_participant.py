@@ -116,8 +116,21 @@ def test_entries_and_nonfinite_readings_are_counted_and_the_estimate_follows_the
     seen = trail[-2]                                       # the last step used the sensing of the tick before
     assert math.hypot(seen[0] - 1.15, seen[1] - 0.2) > 0.08   # the robot left its start: a frozen filter fails
     assert math.hypot(est["x_m"] - seen[0], est["y_m"] - seen[1]) < 0.03
-    assert last["particles"].shape == (200, 4) and last["filtered"]["points"].shape[1] == 2
+    assert decode_value(outputs[50])["particles"].shape == (200, 4) and last["filtered"]["points"].shape[1] == 2
     assert last["dropped"] == 1
+
+
+@pytest.mark.parametrize(("extra", "expected"), [("", [0, 10, 20]), ("particles_period = 1", list(range(25))),
+                                                  ("particles_period = 7", [0, 7, 14, 21])])
+def test_the_particle_set_is_written_every_particles_period_ticks(tmp_path, extra, expected):
+    from bus.codec import decode_value
+    _, outputs = run_ticks(load_scenario(write_scenario(tmp_path, extra)), ticks=25)
+    written = [decode_value(o) for o in outputs]
+    assert [tick for tick, w in enumerate(written) if "particles" in w] == expected
+    assert all({"estimate", "filtered", "dropped"} <= set(w) for w in written)
+    assert all(w["particles"].shape == (200, 4) for w in written if "particles" in w)
+    with pytest.raises(ScenarioError, match="particles_period"):
+        load_scenario(write_scenario(tmp_path, "particles_period = 0"))
 
 
 def test_two_runs_give_identical_bytes(tmp_path):

@@ -25,6 +25,7 @@ def build(job: dict) -> Any:
     sc = load_scenario(job["scenario"]).with_overrides(seed=job["seed"], ticks=job.get("ticks"))
     params = dict(job["params"])
     params.setdefault("localized_rule", "thesis")           # what the thesis's tables measured
+    params.setdefault("particles_period", 1)                # the per-cycle series read every particle set
     params.setdefault("wall_thickness_m", float(sc.section("world").get("wall_thickness_m", 0.0)))
     spec = RoleSpec("localizer", IMPLS[job["impl"]], MappingProxyType(params))
     roles = tuple(r for r in sc.roles if r.name != "localizer") + (spec,)
