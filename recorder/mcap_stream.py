@@ -6,10 +6,13 @@ here with one struct call per message, which makes a per-tick flush cheap. Outpu
 spec (chunk CRCs, data section CRC, summary with chunk/attachment/metadata indexes, statistics and
 summary offsets) and is a function of the calls only: chunks are compressed by zstd at the fixed
 CHUNK_ZSTD_LEVEL, one single-threaded frame each (the zstandard version is pinned in constraints.txt).
+The chunk indexes of the summary are kept as their record bytes in a spool file (in memory up to
+SPOOL_IN_MEMORY bytes, then on disk), so a long recording does not grow the writer's memory.
 """
 from __future__ import annotations
 
 import struct
+import tempfile
 import zlib
 from typing import BinaryIO
 
@@ -27,6 +30,7 @@ CHUNK_ZSTD_LEVEL = 1  # fixed, so the same calls give the same bytes (Trinity: 1
 _COMPRESSION_FIELD = struct.pack("<I", len(CHUNK_COMPRESSION)) + CHUNK_COMPRESSION.encode()
 _RECORDS_LENGTH = struct.Struct("<Q")
 _INDEX_HEAD = struct.Struct("<BQHI")          # opcode, length, channel id, byte length of the entries
+SPOOL_IN_MEMORY = 1 << 20                     # chunk-index bytes kept in memory before the spool moves to disk
 
 
 def _record(record) -> bytes:
@@ -45,7 +49,9 @@ class McapStream:
         self._crc = 0
         self._channels: dict[int, Channel] = {}
         self._counts: dict[int, int] = {}
-        self._chunk_indexes: list[ChunkIndex] = []
+        self._chunk_index_spool = tempfile.SpooledTemporaryFile(max_size=SPOOL_IN_MEMORY)
+        self._chunk_index_bytes = 0
+        self._chunk_count = 0
         self._attachment_indexes: list[AttachmentIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
         self._messages = 0
@@ -129,41 +135,60 @@ class McapStream:
                 position += len(record)
             index_bytes = b"".join(indexes)
             self._write(head + compressed + index_bytes)
-            self._chunk_indexes.append(ChunkIndex(
+            chunk_index = _record(ChunkIndex(
                 message_start_time=start_ns, message_end_time=end_ns, chunk_start_offset=chunk_offset,
                 chunk_length=chunk_length, message_index_offsets=offsets, message_index_length=len(index_bytes),
                 compression=CHUNK_COMPRESSION, compressed_size=len(compressed), uncompressed_size=len(records)))
+            self._chunk_index_spool.write(chunk_index)
+            self._chunk_index_bytes += len(chunk_index)
+            self._chunk_count += 1
             self._reset_chunk()
         self._handle.flush()
 
     def finish(self) -> None:
-        """Flush, then write the data end, the summary section, the footer and the closing magic."""
+        """Flush, then write the data end, the summary section (the chunk indexes copied from their spool),
+        the footer and the closing magic."""
         self.flush()
         self._write(_record(DataEnd(data_section_crc=self._crc)))
         summary_start = self._offset
-        groups: list[tuple[int, list]] = [
-            (Opcode.CHANNEL, list(self._channels.values())),
-            (Opcode.STATISTICS, [Statistics(
-                message_count=self._messages, schema_count=0, channel_count=len(self._channels),
-                attachment_count=len(self._attachment_indexes), metadata_count=len(self._metadata_indexes),
-                chunk_count=len(self._chunk_indexes), message_start_time=self._start_ns,
-                message_end_time=self._end_ns, channel_message_counts=dict(self._counts))]),
-            (Opcode.CHUNK_INDEX, self._chunk_indexes),
-            (Opcode.ATTACHMENT_INDEX, self._attachment_indexes),
-            (Opcode.METADATA_INDEX, self._metadata_indexes),
+        statistics = Statistics(
+            message_count=self._messages, schema_count=0, channel_count=len(self._channels),
+            attachment_count=len(self._attachment_indexes), metadata_count=len(self._metadata_indexes),
+            chunk_count=self._chunk_count, message_start_time=self._start_ns,
+            message_end_time=self._end_ns, channel_message_counts=dict(self._counts))
+        groups: list[tuple[int, bytes | None]] = [
+            (Opcode.CHANNEL, b"".join(_record(r) for r in self._channels.values())),
+            (Opcode.STATISTICS, _record(statistics)),
+            (Opcode.CHUNK_INDEX, None),  # the spool, self._chunk_index_bytes long
+            (Opcode.ATTACHMENT_INDEX, b"".join(_record(r) for r in self._attachment_indexes)),
+            (Opcode.METADATA_INDEX, b"".join(_record(r) for r in self._metadata_indexes)),
         ]
-        summary, offsets, position = [], [], summary_start
-        for opcode, records in groups:
-            data = b"".join(_record(r) for r in records)
-            offsets.append(SummaryOffset(group_opcode=opcode, group_start=position, group_length=len(data)))
-            summary.append(data)
-            position += len(data)
+        offsets, position, crc = [], summary_start, 0
+        for opcode, data in groups:
+            length = self._chunk_index_bytes if data is None else len(data)
+            offsets.append(SummaryOffset(group_opcode=opcode, group_start=position, group_length=length))
+            position += length
+            if data is None:
+                crc = self._copy_spool(crc)
+            else:
+                self._handle.write(data)
+                crc = zlib.crc32(data, crc)
         summary_offset_start = position
-        summary.extend(_record(o) for o in offsets)
-        body = b"".join(summary)
+        tail = b"".join(_record(o) for o in offsets)
         footer_head = struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, summary_offset_start)
-        summary_crc = zlib.crc32(footer_head, zlib.crc32(body))
+        summary_crc = zlib.crc32(footer_head, zlib.crc32(tail, crc))
         footer = _record(Footer(summary_start=summary_start, summary_offset_start=summary_offset_start,
                                 summary_crc=summary_crc))
-        self._handle.write(body + footer + MAGIC)
+        self._handle.write(tail + footer + MAGIC)
         self._handle.flush()
+        self._chunk_index_spool.close()
+
+    def _copy_spool(self, crc: int, block: int = 1 << 20) -> int:
+        """Write the spooled chunk-index records to the file; returns the CRC continued over them."""
+        self._chunk_index_spool.seek(0)
+        while True:
+            data = self._chunk_index_spool.read(block)
+            if not data:
+                return crc
+            self._handle.write(data)
+            crc = zlib.crc32(data, crc)

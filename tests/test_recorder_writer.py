@@ -116,6 +116,43 @@ def test_file_passes_mcap_reader_with_crc_validation(tmp_path, scenario):
         assert sum(1 for _ in NonSeekingReader(handle, validate_crcs=True).iter_messages()) == len(messages)
 
 
+def test_chunk_indexes_spooled_to_disk_give_the_same_file(tmp_path, scenario, monkeypatch):
+    """The summary's chunk indexes wait in a spool: kept in memory or moved to disk after a few of them,
+    the file is the same bytes and its summary (CRC-checked) lists every chunk."""
+    in_memory = record(tmp_path / "a", scenario, count=40).read_bytes()
+    from recorder import mcap_stream
+    monkeypatch.setattr(mcap_stream, "SPOOL_IN_MEMORY", 512)       # a few chunk indexes, then disk
+    on_disk = record(tmp_path / "b", scenario, count=40)
+    assert on_disk.read_bytes() == in_memory
+    with open(on_disk, "rb") as handle:
+        summary = make_reader(handle, validate_crcs=True).get_summary()
+    assert len(summary.chunk_indexes) == summary.statistics.chunk_count == 40
+
+
+def test_the_writers_memory_stays_flat_over_a_long_recording(tmp_path, scenario, monkeypatch):
+    """One chunk per tick for 8,000 ticks: past the spool's in-memory part (64 kB here, ~500 chunk
+    indexes) the Python memory the writer holds does not grow with the number of chunks (it grew by
+    ~0.75 kB a chunk when the chunk indexes were kept as objects)."""
+    import tracemalloc
+    from recorder import mcap_stream
+    monkeypatch.setattr(mcap_stream, "SPOOL_IN_MEMORY", 64 * 1024)
+    writer = RunWriter(tmp_path / "run.mcap", scenario, "long", ["world", "localizer"])
+    held = {}
+    tracemalloc.start()
+    try:
+        for item in synthetic.ticks(8000, particles=4, rays=4):
+            writer.write_tick(item.tick, item.sim_ns, item.grant, item.writes, item.fingerprint)
+            writer.flush()
+            if item.tick + 1 in (4000, 8000):
+                held[item.tick + 1] = tracemalloc.get_traced_memory()[0]
+    finally:
+        tracemalloc.stop()
+    writer.close({"ticks": 8000})
+    assert held[8000] - held[4000] < 200_000, held      # 4,000 more chunks: < 50 bytes each
+    with open(tmp_path / "run.mcap", "rb") as handle:
+        assert make_reader(handle, validate_crcs=True).get_summary().statistics.chunk_count == 8000
+
+
 def test_reader_gives_back_what_was_written(tmp_path, scenario):
     record(tmp_path / "a", scenario, count=12)
     reader = RunReader(tmp_path / "a")
