@@ -50,6 +50,7 @@ WARMUP_WORDS = 1000
 STATE_FORMAT = "r250/1"
 
 _CHUNK = 1024  # words generated ahead for scalar draws
+_LOOK_AHEAD_PAIRS = 8192  # normal_array: above this many pairs the first round draws exactly (see _standard_normals)
 _LONGEST_SLICE = 1 << 16  # _extend stops doubling its lags here (slices of 103 * 2**k words)
 _LCG_A = 16807
 _LCG_M = 2**31 - 1
@@ -113,18 +114,26 @@ def _uniform53(words: np.ndarray) -> np.ndarray:
     return mantissa.astype(np.float64) / _TWO53
 
 
-def _polar_pairs(u: np.ndarray) -> np.ndarray:
-    """Uniforms (4m,) in [0, 1) -> the standard normals of the accepted candidates, z0, z1 per pair."""
+def _polar_pairs(u: np.ndarray, pairs: int | None = None) -> tuple[np.ndarray, int]:
+    """Uniforms (2m,) in [0, 1), m candidates (a, b) -> (the standard normals z0, z1 of the accepted
+    candidates, the number of candidates used). With `pairs`, only the candidates up to the one that
+    completes `pairs` accepted ones are used (all m when there are fewer)."""
     a = 2.0 * u[0::2] - 1.0
     b = 2.0 * u[1::2] - 1.0
     s = a * a + b * b
     keep = (s > 0.0) & (s < 1.0)
+    used = a.shape[0]
+    if pairs is not None:
+        accepted = np.flatnonzero(keep)
+        if accepted.shape[0] >= pairs:
+            used = int(accepted[pairs - 1]) + 1 if pairs else 0
+            keep[used:] = False
     a, b, s = a[keep], b[keep], s[keep]
     f = np.sqrt(-2.0 * detmath.log(s) / s)
     out = np.empty(2 * s.shape[0], dtype=np.float64)
     out[0::2] = a * f
     out[1::2] = b * f
-    return out
+    return out, used
 
 
 def _count(n: Any, name: str) -> int:
@@ -173,6 +182,14 @@ class R250:
         self._set_ring(fresh[-RING:], self._spare)
         return np.concatenate([head, fresh[RING:]])
 
+    def _peek(self, n: int) -> np.ndarray:
+        """The next n words without consuming them: uint32 (n,), what words(n) would return."""
+        avail = len(self._ahead) - self._pos
+        start = RING + self._pos
+        if n <= avail:
+            return self._buf[start:start + n]
+        return np.concatenate([self._buf[start:], _extend(self._buf[-RING:], n - avail)[RING:]])
+
     def uniform(self) -> float:
         """A float in [0, 1) with 53 random bits (two words)."""
         a = self.next_word() >> 5
@@ -187,8 +204,11 @@ class R250:
     def _standard_normals(self, n: int) -> np.ndarray:
         """n standard normals (n,): the spare first, then polar pairs; an unused z1 becomes the spare.
 
-        Each round draws exactly as many candidates as pairs are still missing, so no round
-        overshoots and the words consumed are those of drawing one candidate at a time.
+        The words consumed are those of drawing one candidate at a time: up to the candidate that
+        completes the pairs. A round looks at more candidates than it may need (a candidate is accepted
+        with probability pi/4) and consumes only the words of those it used; for more than
+        _LOOK_AHEAD_PAIRS pairs the first round draws exactly as many candidates as pairs are missing
+        (it cannot overshoot, and looking ahead would cost more than it saves).
         """
         out = np.empty(n, dtype=np.float64)
         filled = 0
@@ -196,8 +216,16 @@ class R250:
             out[0] = self._spare
             self._spare = None
             filled = 1
+        first = True
         while filled < n:
-            z = _polar_pairs(self.uniform_array(2 * ((n - filled + 1) // 2)))
+            pairs = (n - filled + 1) // 2
+            if first and pairs > _LOOK_AHEAD_PAIRS:
+                z, _ = _polar_pairs(self.uniform_array(2 * pairs))
+            else:
+                candidates = pairs + pairs // 3 + 8      # enough for the missing pairs in all but rare rounds
+                z, used = _polar_pairs(_uniform53(self._peek(4 * candidates)), pairs)
+                self.words(4 * used)
+            first = False
             take = min(z.shape[0], n - filled)
             out[filled:filled + take] = z[:take]
             filled += take

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from bus import detmath
+from bus import detmath, r250
 from bus.codec import decode_value, encode_value
 from bus.r250 import R250, seed_ring, stream_for, stream_seed
 
@@ -194,6 +194,25 @@ def test_scalar_and_bulk_draws_mix_like_pure_scalar_draws():
             b = [scalar.normal() for _ in range(n)]
         assert np.array_equal(a, np.asarray(b, dtype=a.dtype))
         assert bulk.state() == scalar.state()
+
+
+def test_normal_arrays_of_every_size_consume_the_words_of_scalar_draws():
+    """Bulk normals look ahead at candidates and consume only those they used: around the size where the
+    first round stops looking ahead (_LOOK_AHEAD_PAIRS pairs), across refills of the scalar buffer, with
+    and without a spare, the values and the state are those of one scalar draw after another."""
+    edge = 2 * r250._LOOK_AHEAD_PAIRS
+    bulk, scalar = R250(5), R250(5)
+    for n in (1, 2500, 3, edge - 1, edge, edge + 1, edge + 2, edge + 3, 1, 700, 0, 2 * edge + 5, 2):
+        a = bulk.normal_array(n)
+        b = [scalar.normal() for _ in range(n)]
+        assert np.array_equal(a, np.asarray(b, dtype=np.float64)), n
+        assert bulk.state() == scalar.state(), n
+    # first draws whose look-ahead holds exactly the pairs needed and ends on a rejected candidate (found
+    # by search): the words after the last accepted candidate are not consumed
+    for seed, n in ((700, 40), (658, 60), (248, 100), (776, 200), (395, 500)):
+        bulk, scalar = R250(seed), R250(seed)
+        assert np.array_equal(bulk.normal_array(n), [scalar.normal() for _ in range(n)]), (seed, n)
+        assert bulk.state() == scalar.state(), (seed, n)
 
 
 def test_integers_reject_like_the_reference_and_stay_in_range():
