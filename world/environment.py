@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import numpy as np
 import shapely
-from shapely.geometry import Point
 import trimesh
 from shapely.geometry.base import BaseGeometry
 from trimesh.ray.ray_pyembree import RayMeshIntersector
@@ -141,11 +140,16 @@ class Environment:
             good = t >= 0
             distance[hit[good]] = t[good]
             owner[hit[good]] = self._owners[t_ids[good]]
-        for k, (name, (radius, height)) in enumerate(self._cylinders.items()):
-            t = _cylinder_hits(origins, directions, self._poses[name], radius, height)
-            closer = t < distance
-            distance[closer] = t[closer]
-            owner[closer] = len(self._solids) + k
+        if self._cylinders:
+            names = list(self._cylinders)
+            centres = np.array([self._poses[name][:2] for name in names], dtype=np.float64)
+            sizes = np.array([self._cylinders[name] for name in names], dtype=np.float64)
+            t = _cylinder_hits(origins, directions, centres, sizes[:, 0], sizes[:, 1])
+            first = np.argmin(t, axis=1)                 # the first cylinder of the nearest hits, as in file order
+            nearest = t[np.arange(n), first]
+            closer = nearest < distance
+            distance[closer] = nearest[closer]
+            owner[closer] = len(self._solids) + first[closer]
         return distance, owner
 
     def owner_name(self, index: int) -> str:
@@ -158,25 +162,29 @@ class Environment:
         for i in sorted(int(k) for k in self._tree.query(footprint, predicate="intersects")):
             if self._names[i] not in ignore:
                 return self._names[i]
-        for name, (radius, _) in self._cylinders.items():
-            x, y, _ = self._poses[name]
-            if name not in ignore and footprint.distance(Point(x, y)) <= radius:
-                return name
+        if self._cylinders:
+            names = list(self._cylinders)
+            centres = shapely.points(np.array([self._poses[name][:2] for name in names], dtype=np.float64))
+            gaps = shapely.distance(footprint, centres)       # one GEOS distance per cylinder, as Point by Point
+            for name, gap in zip(names, gaps.tolist()):
+                if name not in ignore and gap <= self._cylinders[name][0]:
+                    return name
         return None
 
 
-def _cylinder_hits(o: np.ndarray, d: np.ndarray, pose: tuple[float, float, float], radius_m: float,
-                   height_m: float) -> np.ndarray:
-    """Distances (n,) m along rays o + t d (n, 3) to a vertical cylinder's side at pose (inf = miss);
-    a ray starting inside reads 0."""
-    px, py = o[:, 0] - pose[0], o[:, 1] - pose[1]
-    a = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
-    b = px * d[:, 0] + py * d[:, 1]
+def _cylinder_hits(o: np.ndarray, d: np.ndarray, centres_m: np.ndarray, radius_m: np.ndarray,
+                   height_m: np.ndarray) -> np.ndarray:
+    """Distances (n, k) m along rays o + t d (n, 3) to the sides of k vertical cylinders at centres_m
+    (k, 2) with radius_m, height_m (k,) (inf = miss); a ray starting inside reads 0."""
+    px, py = o[:, 0:1] - centres_m[None, :, 0], o[:, 1:2] - centres_m[None, :, 1]
+    dx, dy = d[:, 0:1], d[:, 1:2]
+    a = dx * dx + dy * dy
+    b = px * dx + py * dy
     c = px * px + py * py - radius_m * radius_m
     disc = b * b - a * c
     ok = (disc >= 0) & (a > 0)
     root = np.sqrt(np.where(ok, disc, 0.0))
     t = np.where(c <= 0, 0.0, (-b - root) / np.where(a > 0, a, 1.0))
-    z = o[:, 2] + t * d[:, 2]
+    z = o[:, 2:3] + t * d[:, 2:3]
     hit = ok & (t >= 0) & (z >= 0) & (z <= height_m)
     return np.where(hit, np.round(t, DISTANCE_DECIMALS), np.inf)
