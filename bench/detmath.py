@@ -2,7 +2,8 @@
 
 numpy's functions are the baseline of the same run (they are what detmath replaces, and they are not
 CPU-independent); the ratio detmath/numpy says what determinism costs. Arrays of `--n` values (default
-1 M), best of `--repeats`.
+1 M), best of `--repeats`. `sincos` counts angles whose sine and cosine are both computed (numpy: np.sin
+and np.cos); `sin+cos` is detmath.sin and detmath.cos called apart, what sincos replaces.
 """
 from __future__ import annotations
 
@@ -31,6 +32,8 @@ def measure(n: int, repeats: int) -> list[dict]:
     angle = -10.0 + 20.0 * u[:n]
     positive = 1e-3 + 10.0 * u[n:]
     cases = [("sin", detmath.sin, np.sin, (angle,)), ("cos", detmath.cos, np.cos, (angle,)),
+             ("sincos", detmath.sincos, lambda a: (np.sin(a), np.cos(a)), (angle,)),
+             ("sin+cos", lambda a: (detmath.sin(a), detmath.cos(a)), lambda a: (np.sin(a), np.cos(a)), (angle,)),
              ("log", detmath.log, np.log, (positive,)), ("exp", detmath.exp, np.exp, (angle,)),
              ("atan2", detmath.atan2, np.arctan2, (angle, angle[::-1].copy()))]
     rows = []
