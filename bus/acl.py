@@ -48,9 +48,10 @@ def _rule(rule_id: str, flows: list[str], messages: list[str], key_exprs: list[s
     return {"id": rule_id, "permission": "allow", "flows": flows, "messages": messages, "key_exprs": key_exprs}
 
 
-def access_control(keys: RunKeys, roles: list[str]) -> dict:
+def access_control(keys: RunKeys, roles: list[str], cert_names: bool = False) -> dict:
     """Default deny; everyone may subscribe and query everything; each user may put, reply and declare
-    liveliness only on its own keys; the router forwards (egress) anything that was let in."""
+    liveliness only on its own keys; the router forwards (egress) anything that was let in.
+    cert_names (with mTLS): a user's writes need its password and its certificate (common name) both."""
     p = keys.prefix
     rules = [
         _rule("egress-all", ["egress"], ["put", "delete", "query", "reply", "declare_subscriber",
@@ -70,14 +71,15 @@ def access_control(keys: RunKeys, roles: list[str]) -> dict:
         rule_id = f"{user}-writes"
         rules.append(_rule(rule_id, ["ingress"], ["put", "delete", "reply", "declare_queryable",
                                                   "liveliness_token"], key_exprs))
-        subjects.append({"id": user, "usernames": [user]})
+        subjects.append({"id": user, "usernames": [user], **({"cert_common_names": [user]} if cert_names else {})})
         policies.append({"rules": [rule_id], "subjects": [user]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
             "policies": policies}
 
 
-def router_config(listen: list[str], dictionary_file: Path, acl: dict | None, password: str) -> str:
-    """JSON5 config of the run's router."""
+def router_config(listen: list[str], dictionary_file: Path, acl: dict | None, password: str,
+                  tls: dict | None = None) -> str:
+    """JSON5 config of the run's router; `tls`: its `transport/link/tls` object (bus.tls.link_config)."""
     config = {
         "mode": "router",
         "listen": {"endpoints": listen},
@@ -85,13 +87,16 @@ def router_config(listen: list[str], dictionary_file: Path, acl: dict | None, pa
         "transport": {"auth": {"usrpwd": {"user": ROUTER_USER, "password": password,
                                           "dictionary_file": str(dictionary_file)}}},
     }
+    if tls is not None:
+        config["transport"]["link"] = {"tls": tls}
     if acl is not None:
         config["access_control"] = acl
     return json.dumps(config)
 
 
-def client_config(connect: list[str], user: str | None, password: str | None) -> str:
-    """JSON5 config of a participant: a client of the router, scouting off, static endpoints."""
+def client_config(connect: list[str], user: str | None, password: str | None, tls: dict | None = None) -> str:
+    """JSON5 config of a participant: a client of the router, scouting off, static endpoints; `tls`: its
+    `transport/link/tls` object (bus.tls.link_config)."""
     config: dict = {
         "mode": "client",
         "connect": {"endpoints": connect},
@@ -99,4 +104,6 @@ def client_config(connect: list[str], user: str | None, password: str | None) ->
     }
     if user is not None:
         config["transport"] = {"auth": {"usrpwd": {"user": user, "password": password}}}
+    if tls is not None:
+        config.setdefault("transport", {})["link"] = {"tls": tls}
     return json.dumps(config)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from bus.acl import OPERATOR, ROUTER_USER, Credentials
 from bus.conductor import RECORDER
-from bus.errors import SimulationError
+from bus.errors import ScenarioError, SimulationError
 from bus.foreign import is_rust, rust_node_command
 from bus.inproc import RunResult
 from bus.process import free_port, run_conductor, wait_for_port
@@ -41,17 +41,20 @@ class LocalStack:
     """The processes of one run on this machine: router, roles, recorder. Stops them all on exit."""
 
     def __init__(self, scenario: Scenario, run_dir: Path, run_id: str, record: bool, port: int | None = None,
-                 acl: bool = True):
+                 acl: bool = True, tls: Path | None = None):
+        """tls: a certificate folder (`simrob certs`): every link is tls/ with mutual authentication."""
         self.scenario, self.run_dir, self.run_id, self.record, self.acl = scenario, run_dir, run_id, record, acl
+        self.tls = tls.resolve() if tls is not None else None
         self.port = port or free_port()
-        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        self.endpoint = f"{'tls' if tls else 'tcp'}/127.0.0.1:{self.port}"
         self.secrets = run_dir / "secrets" / "credentials.txt"
         self.logs = run_dir / "logs"
         self.processes: dict[str, subprocess.Popen] = {}
 
     def common(self) -> list[str]:
         return ["--scenario", str(self.scenario.path), "--seed", str(self.scenario.seed),
-                "--ticks", str(self.scenario.ticks), "--run-id", self.run_id]
+                "--ticks", str(self.scenario.ticks), "--run-id", self.run_id] + \
+            (["--tls", str(self.tls)] if self.tls else [])
 
     def _spawn(self, name: str, args: list[str], command: list[str] | None = None) -> subprocess.Popen:
         """Start `simrob ARGS` (or `command` as it is) with its output in logs/<name>.log."""
@@ -68,9 +71,11 @@ class LocalStack:
         (self.run_dir / STACK_FILE).write_text(json.dumps({
             "endpoint": self.endpoint, "credentials": str(self.secrets.resolve()),
             "scenario": str(self.scenario.path), "seed": self.scenario.seed, "ticks": self.scenario.ticks,
-            "run_id": self.run_id}, indent=1))
+            "run_id": self.run_id, "tls": str(self.tls) if self.tls else None}, indent=1))
 
     def start_router(self) -> None:
+        if self.tls:
+            self._check_tls()
         self.write_stack_file()
         roles = list(self.scenario.role_names)
         Credentials.generate(roles + [RECORDER, OPERATOR, ROUTER_USER]).write(self.secrets)
@@ -79,6 +84,16 @@ class LocalStack:
         if not wait_for_port("127.0.0.1", self.port, 20.0):
             raise SimulationError("router", None, self.endpoint, "the router did not start listening within 20 s; "
                                   f"see {self.logs / 'router.log'}")
+
+    def _check_tls(self) -> None:
+        """Every certificate this run needs is valid, before any process starts."""
+        from bus.acl import CONDUCTOR
+        from bus.tls import check_certificate
+        for user in (ROUTER_USER, CONDUCTOR, *(self.scenario.role_names), *([RECORDER] if self.record else [])):
+            check_certificate(self.tls, user)
+            if user in self.scenario.role_names and is_rust(self.scenario.role(user).impl):
+                raise ScenarioError(str(self.scenario.path), f"roles.{user}.impl",
+                                    "simrob-node-rs has no TLS links yet", "run this scenario without --tls")
 
     def start_swap(self, role: str, impl: str | None = None, at_tick: int | None = None) -> subprocess.Popen:
         """A new instance of `role` that takes over from the running one at a tick boundary."""
@@ -152,15 +167,16 @@ class LocalStack:
 
 
 def run_zenoh(scenario: Scenario, run_dir: Path, run_id: str, record: bool, missing_timeout_s: float = 30.0,
-              on_tick=None, extra_sinks: list | None = None) -> RunResult:
-    """Run `scenario` as separate processes over a local Zenoh router; raises SimulationError on failure."""
-    stack = LocalStack(scenario, run_dir, run_id, record)
+              on_tick=None, extra_sinks: list | None = None, tls: Path | None = None) -> RunResult:
+    """Run `scenario` as separate processes over a local Zenoh router; raises SimulationError on failure.
+    `tls`: a certificate folder (`simrob certs`) for TLS links with mutual authentication."""
+    stack = LocalStack(scenario, run_dir, run_id, record, tls=tls)
     started = time.perf_counter()
     try:
         stack.start_router()
         stack.start_roles()
         summary = run_conductor(scenario, stack.endpoint, run_id, stack.secrets, record, missing_timeout_s,
-                                on_tick=on_tick, taps=extra_sinks)
+                                on_tick=on_tick, taps=extra_sinks, tls=stack.tls)
     finally:
         stack.stop()
     wall_s = time.perf_counter() - started

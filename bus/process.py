@@ -41,13 +41,19 @@ def own_password(credentials: Path | None, user: str) -> str | None:
 
 
 def connect(endpoint: str, user: str | None, credentials: Path | None, loop: EventLoop | None = None,
-            timeout_s: float = 10.0) -> ZenohTransport:
-    """Open a client session to the router at `endpoint`, retrying until `timeout_s`; a clear error after."""
+            timeout_s: float = 10.0, tls: Path | None = None) -> ZenohTransport:
+    """Open a client session to the router at `endpoint`, retrying until `timeout_s`; a clear error after.
+    `tls`: the run's certificate folder (bus.tls); `user`'s certificate is checked before any connection."""
     password = own_password(credentials, user) if user else None
+    link = None
+    if tls is not None:
+        from bus.tls import link_config, require_tls_endpoints
+        require_tls_endpoints([endpoint], "--connect")
+        link = link_config(tls, user, listening=False)
     deadline = time.monotonic() + timeout_s
     while True:
         try:
-            return ZenohTransport(client_config([endpoint], user if password else None, password), loop)
+            return ZenohTransport(client_config([endpoint], user if password else None, password, link), loop)
         except Exception as exc:  # noqa: BLE001 - zenoh raises ZError for every connect failure
             if time.monotonic() > deadline:
                 raise ConnectionError(f"{user or 'client'}: cannot connect to the router at {endpoint} "
@@ -57,10 +63,10 @@ def connect(endpoint: str, user: str | None, credentials: Path | None, loop: Eve
 
 
 def run_role(scenario: Scenario, role: str, endpoint: str, run_id: str, credentials: Path | None,
-             impl: str | None = None, takeover: dict | None = None) -> int:
+             impl: str | None = None, takeover: dict | None = None, tls: Path | None = None) -> int:
     """Run one role until the run's final grant (or until it is retired by a swap); returns its steps.
-    `takeover` makes it a new instance that replaces the running one (see Node)."""
-    transport = connect(endpoint, role, credentials)
+    `takeover` makes it a new instance that replaces the running one (see Node); `tls`: see connect."""
+    transport = connect(endpoint, role, credentials, tls=tls)
     node = make_node(scenario, role, RunKeys(run_id), transport, impl=impl, takeover=takeover)
     give_up = time.monotonic() + DUPLICATE_GIVE_UP_S
     node.start()
@@ -88,10 +94,10 @@ def log_tick_times(role: str, times: dict) -> None:
         print(f"{role}: {LOG_PREFIX}{json.dumps(times)}", file=sys.stderr, flush=True)
 
 
-def run_recorder(endpoint: str, run_id: str, credentials: Path | None, open_sinks) -> int:
+def run_recorder(endpoint: str, run_id: str, credentials: Path | None, open_sinks, tls: Path | None = None) -> int:
     """Run the recorder role until the final grant; returns the last tick persisted.
     `open_sinks(resumed)` opens the sinks: resumed is True when this recorder continues a run."""
-    transport = connect(endpoint, RECORDER, credentials)
+    transport = connect(endpoint, RECORDER, credentials, tls=tls)
     node = RecordNode(RunKeys(run_id), transport, [], open_sinks=open_sinks)
     node.start()
     transport.loop.run(until=lambda: node.finished)
@@ -102,10 +108,10 @@ def run_recorder(endpoint: str, run_id: str, credentials: Path | None, open_sink
 
 def run_conductor(scenario: Scenario, endpoint: str, run_id: str, credentials: Path | None, record: bool,
                   missing_timeout_s: float, on_tick=None, taps: list[TickSink] | None = None,
-                  state_path: Path | None = None) -> RunSummary:
+                  state_path: Path | None = None, tls: Path | None = None) -> RunSummary:
     """Conduct the run over Zenoh until it ends (or aborts); returns its summary. `taps` follow every
     closed tick from here (a viewer) without holding the run up."""
-    transport = connect(endpoint, CONDUCTOR, credentials)
+    transport = connect(endpoint, CONDUCTOR, credentials, tls=tls)
     tap = RecordNode(RunKeys(run_id), transport, list(taps), checkpoints=False, lockstep=False) if taps else None
     if tap:
         tap.start()

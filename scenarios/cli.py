@@ -51,6 +51,9 @@ def cmd_run(args) -> int:
     run_id = args.run_id or default_run_id(scenario)
     run_dir = Path(args.out) / run_id
     record = not args.no_record
+    if args.tls and args.transport == "inproc":
+        raise ScenarioError("simrob run", "--tls", "an in-process run has no links to encrypt",
+                            "drop --tls, or run over zenoh")
     if record:
         run_dir.mkdir(parents=True, exist_ok=True)
         _clear_recording(run_dir)
@@ -68,7 +71,7 @@ def cmd_run(args) -> int:
             result = run_scenario(scenario, sinks=sinks, run_id=run_id, on_tick=on_tick)
         else:
             result = run_zenoh(scenario, run_dir, run_id, record, missing_timeout_s=args.timeout, on_tick=on_tick,
-                               extra_sinks=viewer)
+                               extra_sinks=viewer, tls=_tls_dir(args))
     finally:
         stop_progress()
     report = result.as_dict()
@@ -181,10 +184,24 @@ def cmd_node(args) -> int:
             _clear_recording(out)
             return [RunWriter(out / "run.mcap", scenario, run_id, roles)]
 
-        run_recorder(args.connect, run_id, credentials, open_writer)
+        run_recorder(args.connect, run_id, credentials, open_writer, tls=_tls_dir(args))
         return EXIT_OK
-    run_role(scenario, args.role, args.connect, run_id, credentials, impl=args.impl)
+    run_role(scenario, args.role, args.connect, run_id, credentials, impl=args.impl, tls=_tls_dir(args))
     return EXIT_OK
+
+
+def _tls_dir(args) -> Path | None:
+    """The certificate folder of --tls; with --run and no --tls, the one the running `simrob run` uses."""
+    from bus.launcher import STACK_FILE
+    if getattr(args, "tls", None):
+        return Path(args.tls)
+    if getattr(args, "run", None):
+        try:
+            tls = json.loads((Path(args.out) / args.run / STACK_FILE).read_text()).get("tls")
+        except (OSError, ValueError):
+            return None
+        return Path(tls) if tls else None
+    return None
 
 
 def _join_run(args) -> tuple["Scenario", str, Path | None, str]:  # noqa: F821
@@ -217,7 +234,8 @@ def cmd_swap(args) -> int:
 
     scenario, endpoint, credentials, run_id = _join_run(args)
     takeover = {"nonce": uuid.uuid4().hex, "at_tick": args.at_tick}
-    steps = run_role(scenario, args.role, endpoint, run_id, credentials, impl=args.impl, takeover=takeover)
+    steps = run_role(scenario, args.role, endpoint, run_id, credentials, impl=args.impl, takeover=takeover,
+                     tls=_tls_dir(args))
     print(json.dumps({"role": args.role, "impl": args.impl, "steps": steps}))
     return EXIT_OK
 
@@ -228,7 +246,7 @@ def cmd_operator(args) -> int:
 
     event = goal_event(args.x, args.y) if args.command == "goal" else edit_event(args.action, args)
     scenario, endpoint, credentials, run_id = _join_run(args)
-    tick = send_events(scenario, endpoint, run_id, credentials, [event])
+    tick = send_events(scenario, endpoint, run_id, credentials, [event], tls=_tls_dir(args))
     print(json.dumps({"run_id": run_id, "tick": tick, "event": event}))
     return EXIT_OK
 
@@ -242,8 +260,14 @@ def cmd_router(args) -> int:
     scenario = _scenario(args)
     run_id = args.run_id or default_run_id(scenario)
     credentials = Path(args.credentials)
-    acl = None if args.no_acl else access_control(RunKeys(run_id), list(scenario.role_names))
-    config = router_config(args.listen, credentials, acl, own_password(credentials, ROUTER_USER))
+    link = None
+    if args.tls:
+        from bus.tls import link_config, require_tls_endpoints
+        require_tls_endpoints(args.listen, "--listen")
+        link = link_config(Path(args.tls), ROUTER_USER, listening=True)
+    acl = None if args.no_acl else access_control(RunKeys(run_id), list(scenario.role_names),
+                                                  cert_names=link is not None)
+    config = router_config(args.listen, credentials, acl, own_password(credentials, ROUTER_USER), link)
     session = zenoh.open(zenoh.Config.from_json5(config))
     stopping = []
     signal.signal(signal.SIGTERM, lambda *_: stopping.append(True))
@@ -263,7 +287,7 @@ def cmd_conductor(args) -> int:
     run_id = args.run_id or default_run_id(scenario)
     summary = run_conductor(scenario, args.connect, run_id, Path(args.credentials) if args.credentials else None,
                             record=not args.no_record, missing_timeout_s=args.timeout,
-                            state_path=Path(args.state) if args.state else None)
+                            state_path=Path(args.state) if args.state else None, tls=_tls_dir(args))
     report = {"fingerprint": summary.fingerprint, "ticks": summary.ticks, "sim_s": summary.sim_s,
               "dropped": summary.dropped, "forged": summary.forged, "pauses": summary.pauses,
               "error": summary.error, "transport": "zenoh", "run_id": run_id, "faults": summary.faults}
@@ -271,6 +295,22 @@ def cmd_conductor(args) -> int:
     if summary.error:
         print(f"error: {summary.error}", file=sys.stderr)
         return EXIT_FAILED
+    return EXIT_OK
+
+
+def cmd_certs(args) -> int:
+    """A new CA and one certificate per user of the scenario's run (router, conductor, recorder, operator,
+    every role) in --out."""
+    from bus.acl import CONDUCTOR, OPERATOR, ROUTER_USER
+    from bus.conductor import RECORDER
+    from bus.tls import DEFAULT_ROUTER_HOSTS, Validity, make_certificates
+    scenario = _scenario(args)
+    if args.days <= 0:
+        raise ScenarioError("simrob certs", "--days", f"{args.days:g} is not a validity", "give a number of days > 0")
+    users = [*scenario.role_names, CONDUCTOR, OPERATOR, RECORDER, ROUTER_USER]
+    hosts = tuple(dict.fromkeys([*DEFAULT_ROUTER_HOSTS, *(args.router_host or [])]))
+    made = make_certificates(users, Path(args.out), hosts, Validity.days_from_now(args.days))
+    print(json.dumps({"out": args.out, "users": made, "router_hosts": list(hosts), "days": args.days}))
     return EXIT_OK
 
 
@@ -317,6 +357,7 @@ def _add_scenario_options(p: argparse.ArgumentParser, positional: bool) -> None:
 def _add_join_options(p: argparse.ArgumentParser) -> None:
     """How a command finds a running run (see `_join_run`)."""
     p.add_argument("--run", help="the run id of a `simrob run` on this machine (reads runs/<id>/stack.json)")
+    p.add_argument("--tls", help="the run's certificate folder (`simrob certs`); with --run: the run's own")
     p.add_argument("--out", default="runs", help="folder of run folders (default: runs)")
     p.add_argument("--connect", help="or: the router's endpoint")
     p.add_argument("--credentials", help="with --connect: the credentials file (the operator's, for goal/edit)")
@@ -340,6 +381,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--view", action="store_true", help="stream the run to a Rerun viewer as it goes")
     p.add_argument("--no-rrd", action="store_true", help="do not save runs/<run_id>/run.rrd after the run")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    p.add_argument("--tls", help="encrypt and mutually authenticate every link with the certificates in this "
+                                 "folder (`simrob certs`)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("check", help="validate a scenario file")
@@ -357,6 +400,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--credentials", help="the run's credentials file (user:password lines) or a password file")
     p.add_argument("--impl", help="another implementation module:Class for this role")
     p.add_argument("--out", default="runs", help="recorder only: the run folder to write run.mcap into")
+    p.add_argument("--tls", help="the run's certificate folder (`simrob certs`); the endpoint is tls/HOST:PORT")
     p.set_defaults(func=cmd_node)
 
     p = sub.add_parser("swap", help="hot-swap one role of a running run (this process becomes the new one)")
@@ -400,6 +444,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--listen", action="append", required=True, help="endpoint to listen on, e.g. tcp/0.0.0.0:7447")
     p.add_argument("--credentials", required=True, help="the run's credentials file (user:password lines)")
     p.add_argument("--no-acl", action="store_true", help="authenticate but do not restrict writes (tests only)")
+    p.add_argument("--tls", help="the run's certificate folder (`simrob certs`): listen on tls/ endpoints, ask "
+                                 "every client for a certificate of the run's CA")
     p.set_defaults(func=cmd_router)
 
     p = sub.add_parser("conductor", help="the lockstep clock of a distributed run")
@@ -410,7 +456,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout", type=float, default=60.0, help="seconds a required role may be missing")
     p.add_argument("--state", help="save the clock's state here at every tick; a conductor restarted on the "
                                    "same file resumes the run")
+    p.add_argument("--tls", help="the run's certificate folder (`simrob certs`); the endpoint is tls/HOST:PORT")
     p.set_defaults(func=cmd_conductor)
+
+    p = sub.add_parser("certs", help="a per-run CA and one TLS certificate per user (for --tls)")
+    p.add_argument("--scenario", default="trinity", help="a scenario name or TOML path (default trinity)")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--ticks", type=int)
+    p.add_argument("--out", required=True, help="the folder to write ca.pem, <user>.pem and <user>.key into")
+    p.add_argument("--router-host", action="append", help="a name or address clients reach the router by "
+                                                          "(repeatable; localhost and 127.0.0.1 always)")
+    p.add_argument("--days", type=float, default=30.0, help="validity in days (default 30)")
+    p.set_defaults(func=cmd_certs)
 
     from recorder import cli_support
     p = cli_support.add_replay_arguments(sub.add_parser("replay", help="re-run a recording; live roles are "

@@ -56,7 +56,7 @@ def check_event(scenario: Any, event: dict[str, Any]) -> None:
 
 
 def send_events(scenario: Any, endpoint: str, run_id: str, credentials: Path | None,
-                events: list[dict[str, Any]]) -> int:
+                events: list[dict[str, Any]], tls: Path | None = None) -> int:
     """Send `events` as the operator and wait for the conductor's answer; returns the tick they take
     effect at (the director publishes them then; the world and the layers see them one tick later)."""
     from bus.process import connect
@@ -64,7 +64,7 @@ def send_events(scenario: Any, endpoint: str, run_id: str, credentials: Path | N
     for event in events:
         check_event(scenario, event)
     keys = RunKeys(run_id)
-    transport = connect(endpoint, OPERATOR, credentials)
+    transport = connect(endpoint, OPERATOR, credentials, tls=tls)
     nonce = uuid.uuid4().hex
     answer: dict[str, Any] = {}
 
