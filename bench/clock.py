@@ -2,7 +2,8 @@
 
 All three numbers come from the same run on the same machine, so their ratios mean something even when
 the machine is loaded: the framework over Zenoh against the bare barrier is the figure of merit.
-`--sweep` adds how the cost grows: ticks/s against 1, 2, 4, 8 and 16 participants, each beside a bare
+`--tls` adds the framework over Zenoh with TLS links (mutual authentication, `simrob certs`) beside the
+plain one, measured right after it: the cost of encryption as a ratio. `--sweep` adds how the cost grows: ticks/s against 1, 2, 4, 8 and 16 participants, each beside a bare
 barrier of as many answering processes measured just before it; `--participants` the in-process
 ticks/s against idle participants. `--png PATH` draws them (bench.figures).
 """
@@ -65,11 +66,20 @@ def framework_inproc(scenario) -> float:
     return rate.ticks_per_s
 
 
-def framework_zenoh(scenario, folder: Path) -> float:
+def framework_zenoh(scenario, folder: Path, tls: Path | None = None) -> float:
     from bus.launcher import run_zenoh
     rate = _Rate()
-    run_zenoh(scenario, folder / f"run{len(scenario.role_names)}", "bench-clock", record=False, on_tick=rate)
+    run_zenoh(scenario, folder / f"run{len(scenario.role_names)}", "bench-clock", record=False, on_tick=rate, tls=tls)
     return rate.ticks_per_s
+
+
+def framework_zenoh_tls(scenario, folder: Path) -> float:
+    """framework_zenoh with TLS links, certificates made for the occasion."""
+    from bus.acl import CONDUCTOR, ROUTER_USER
+    from bus.tls import make_certificates
+    certs = folder / "certs"
+    make_certificates([*scenario.role_names, CONDUCTOR, ROUTER_USER], certs)
+    return framework_zenoh(scenario, folder, tls=certs)
 
 
 def sweep(folder: Path, ticks: int, counts: tuple[int, ...] = SWEEP) -> list[dict]:
@@ -169,6 +179,7 @@ def main(argv: list[str]) -> int:
                         help="in-process runs with these numbers of idle participants (how the cost grows)")
     parser.add_argument("--sweep", action="store_true",
                         help="also ticks/s over Zenoh against 1, 2, 4, 8, 16 participants, each beside a bare barrier")
+    parser.add_argument("--tls", action="store_true", help="also the framework over Zenoh with TLS links")
     parser.add_argument("--bare-client", nargs=2, metavar=("ENDPOINT", "INDEX"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.bare_client:
@@ -179,6 +190,7 @@ def main(argv: list[str]) -> int:
         scenario = _idle_scenario(folder, args.ticks)
         bare = bare_barrier(args.ticks)
         zenoh_rate = framework_zenoh(scenario, folder)
+        tls_rate = framework_zenoh_tls(scenario, folder) if args.tls else None
         inproc = framework_inproc(scenario)
         growth = {n: framework_inproc(_idle_scenario(folder, args.ticks, n)) for n in args.participants}
         rows = sweep(folder, args.ticks) if args.sweep else []
@@ -188,6 +200,8 @@ def main(argv: list[str]) -> int:
               "inproc_ticks_per_s_by_participants": {str(n): rate for n, rate in growth.items()}}
     if rows:
         report["sweep"] = rows
+    if tls_rate is not None:
+        report.update({"zenoh_tls_ticks_per_s": tls_rate, "tls_over_plain": tls_rate / zenoh_rate})
     if args.png is not None:
         from bench.figures import write
         write("clock", report, args.png)
@@ -197,6 +211,9 @@ def main(argv: list[str]) -> int:
         print(f"lockstep clock, {ROLES} participants doing no work, {args.ticks} ticks")
         print(f"  bare Zenoh barrier      {bare:9.0f} ticks/s   1.00x")
         print(f"  framework over Zenoh    {zenoh_rate:9.0f} ticks/s   {zenoh_rate / bare:.2f}x of bare")
+        if tls_rate is not None:
+            print(f"  framework over TLS      {tls_rate:9.0f} ticks/s   {tls_rate / bare:.2f}x of bare, "
+                  f"{tls_rate / zenoh_rate:.2f}x of plain")
         print(f"  framework in-process    {inproc:9.0f} ticks/s   {inproc / bare:.2f}x of bare")
         for n, rate in growth.items():
             print(f"  in-process, {n:>3} participants {rate:9.0f} ticks/s   {rate / inproc:.2f}x of {ROLES}")
