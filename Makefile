@@ -32,9 +32,9 @@ rust:
 rust-test: rust
 	cd $(RUST_DIR) && $(CARGO) test --release --locked
 
-# Skips the tests that need Docker or network namespaces.
+# Skips the tests that need Docker or network namespaces, and the soak.
 test-fast: setup
-	$(PY) -m pytest -q -m "not docker and not netns" $(PYTEST_ARGS)
+	$(PY) -m pytest -q -m "not docker and not netns and not soak" $(PYTEST_ARGS)
 
 clean:
 	rm -rf $(VENV) runs build *.egg-info

@@ -490,6 +490,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_chaos)
 
+    p = sub.add_parser("soak", help="hours of robot time over Zenoh: memory, descriptors, recording size, "
+                                    "ticks/s; fails on a leak or a slow-down")
+    p.add_argument("scenario", nargs="?", default="trinity")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--sim-hours", type=float, default=1.0, help="robot time to run (default 1 h)")
+    p.add_argument("--out", default="runs", help="folder of run folders (default: runs)")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--png", help="draw the samples into this PNG")
+    p.set_defaults(func=lambda args: importlib.import_module("scenarios.soak").main(args))
+
     p = sub.add_parser("bench", help="benchmarks: " + ", ".join(BENCHES))
     p.add_argument("name", choices=BENCHES)
     p.add_argument("rest", nargs=argparse.REMAINDER)
