@@ -1,7 +1,8 @@
 """The thesis's localizer experiments (§7.1) run on our stack and printed beside its Tables 7.1–7.7.
 
 `simrob experiment NAME [--seeds N] [--jobs N] [--json] [--impl thesis|amcl] [--ticks N] [--png PATH]`
-with NAME one of localize-global, localize-local-pipca, relocalize, localize-dynamic, figure-7-4; --png
+with NAME one of localize-global, localize-local-pipca, relocalize, localize-dynamic, figure-7-4
+(localize-generated: scenarios.experiments.generated); --png
 writes the experiment's figure (scenarios.experiments.figures), figure-7-4 always (by default under
 runs/experiments/) and also its series as PATH with the suffix .rrd for Rerun. plan-static and
 topology-gain are the planning experiments (scenarios.experiments.planning, their own options).
@@ -269,6 +270,9 @@ def main(argv: list[str] | None = None) -> int:
     if argv and argv[0].startswith("navigate-"):          # the five-role stack's experiments (§7.2)
         from scenarios.experiments import navigation
         return navigation.main(argv)
+    if argv and argv[0] == "localize-generated":          # generated floors, default parameters
+        from scenarios.experiments import generated
+        return generated.main(argv)
     from scenarios.experiments import planning
     if argv and argv[0] in planning.EXPERIMENTS:
         return planning.main(list(argv))
