@@ -1,6 +1,7 @@
 """A modern Monte Carlo localizer beside the thesis's: likelihood-field or beam sensor model, low-variance
 resampling, KLD-sampling of the particle count and augmented MCL (w_slow / w_fast) random injection
-(Thrun, Burgard & Fox, Probabilistic Robotics, ch. 4, 6, 8). Same arrays-in, arrays-out contract as
+(Thrun, Burgard & Fox, Probabilistic Robotics, ch. 4, 6, 8), or the sonar-cone model (localizer.cone); a
+confident wrong pose is noticed by the readings' match at the estimate (re-draws recovery_fraction). Same arrays-in, arrays-out contract as
 ThesisMCL; `probability` is the thesis's similarity of the estimate pose, so the localized rule means
 the same for both."""
 from __future__ import annotations
@@ -11,6 +12,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from bus import detmath
+from localizer.cone import ConeModel
 from localizer.estimate import RuleTracker
 from localizer.likelihood import DistanceField
 from localizer.mcl import Update
@@ -40,6 +42,9 @@ class AMCL:
         self.particles = np.zeros((config.particles, 4))
         self.w_slow = 0.0
         self.w_fast = 0.0
+        self.match_fast = 1.0             # the estimate's similarity, smoothed with alpha_fast (recovery)
+        self.bounds_m = plan.bounds_m
+        self.cone = self._cone(model)
         layout = model.layout
         self._span2 = (layout.max_m - layout.min_m) ** 2
 
@@ -64,8 +69,15 @@ class AMCL:
     def motion(self, encoders: Mapping[str, float], dt_s: float) -> None:
         self.particles = move(self.particles, encoders, dt_s, self.kinematics, self.rng)
 
+    def _cone(self, model: SensorModel) -> ConeModel | None:
+        c = self.c
+        if c.likelihood != "cone":
+            return None
+        return ConeModel(model, self.bounds_m, c.cone_beams, c.table_cell_m, c.table_n_theta)
+
     def replace_map(self, model: SensorModel, plan: Any) -> None:
         self.model, self.free, self.inside = model, plan.free_grid, plan.inside_grid
+        self.cone = self._cone(model)
         self.field = DistanceField(plan.segments_m, plan.bounds_m, self.c.table_cell_m, cap_m=4 * self.c.sigma_hit_m)
 
     # --- sensor model -------------------------------------------------------------------------
@@ -81,6 +93,10 @@ class AMCL:
             ex, ey = ox + z[None, :] * detmath.cos(angle), oy + z[None, :] * detmath.sin(angle)
             d = self.field.lookup(ex, ey)
             p = c.z_hit * detmath.exp(-(d * d) / (2.0 * c.sigma_hit_m ** 2)) + c.z_rand / lay.max_m[None, :]
+        elif c.likelihood == "cone":
+            density = self.cone.likelihood(z, poses, c.sigma_hit_m)
+            at_max = (z[None, :] >= lay.max_m[None, :]) & (self.cone.shortest(poses) >= lay.max_m[None, :])
+            p = c.z_hit * density + c.z_rand / lay.max_m[None, :] + np.where(at_max, 1.0, 0.0)
         else:
             expected = self.model.simulate(poses)
             sigma = c.sigma_hit_m + lay.error[None, :] * expected
@@ -90,8 +106,11 @@ class AMCL:
             p = c.z_hit * gauss + c.z_rand / lay.max_m[None, :] + np.where(at_max, 1.0, 0.0)
         logp = np.where(usable[None, :], detmath.log(p), 0.0)
         ll = logp.sum(axis=1)
+        used = int(np.count_nonzero(usable))
+        if c.likelihood_beams and used > c.likelihood_beams:
+            ll = ll * (c.likelihood_beams / used)         # neighbouring beams' errors are not independent
         ll = np.where(self.inside.is_free(poses[:, :2]), ll, -np.inf)
-        return ll, int(np.count_nonzero(usable))
+        return ll, used
 
     def thesis_similarity(self, readings_m: np.ndarray, pose: np.ndarray) -> float:
         usable = np.isfinite(readings_m)
@@ -153,8 +172,20 @@ class AMCL:
         self.particles[:, 3] = weights
         pose, spread, grouped = self.estimate()
         probability = self.thesis_similarity(readings_m, pose)
-        self.tracker.update(probability, spread, grouped)
+        if c.localized_rule == "calibrated":
+            # one pose's similarity scatters about the calibrated mean; its smoothed value is what the rule judges
+            self.tracker.update(self.match_fast + c.alpha_fast * (probability - self.match_fast), spread, grouped)
+        else:
+            self.tracker.update(probability, spread, grouped)
         p_random = max(0.0, 1.0 - self.w_fast / self.w_slow) if self.w_slow > 0 else 0.0
+        if c.recovery == "none":
+            p_random = 0.0
+        else:
+            # a cloud grouped on a wrong pose keeps w_fast near w_slow; the readings' match at the estimate,
+            # smoothed, falling under the re-draw threshold (calibrated: the true pose's 1 % quantile) notices it
+            self.match_fast += c.alpha_fast * (probability - self.match_fast)
+            if self.match_fast < c.relocalize_below:
+                p_random = max(p_random, c.recovery_fraction)
         poses = self.resample(weights, p_random)
         self.particles = np.column_stack([poses, np.full(poses.shape[0], 1.0 / poses.shape[0])])
         empty = np.zeros(0, dtype=np.int64)
@@ -188,9 +219,10 @@ class AMCL:
     # --- checkpoint ---------------------------------------------------------------------------
     def state(self) -> dict:
         return {"particles": self.particles.copy(), "streak": int(self.tracker.streak),
-                "w_slow": self.w_slow, "w_fast": self.w_fast}
+                "w_slow": self.w_slow, "w_fast": self.w_fast, "match_fast": self.match_fast}
 
     def restore(self, state: Mapping[str, Any]) -> None:
         self.particles = np.array(state["particles"], dtype=np.float64).reshape(-1, 4)
         self.tracker.streak = int(state["streak"])
         self.w_slow, self.w_fast = float(state["w_slow"]), float(state["w_fast"])
+        self.match_fast = float(state.get("match_fast", 1.0))

@@ -17,6 +17,7 @@ IMPLS = ("thesis", "amcl")
 INITS = ("known", "region", "uniform")
 MODELS = ("table", "exact")
 RULES = ("calibrated", "thesis")
+ESTIMATES = ("best", "group_mean")
 
 
 @dataclass(frozen=True)
@@ -36,7 +37,7 @@ class LocalizerConfig:
     """
 
     impl: str = "thesis"            # set by the participant class, not a [roles.localizer] key
-    particles: int = MCLParams.n_particles
+    particles: int | None = None
     init: str = "uniform"
     init_pose: tuple[float, float, float] | None = None
     init_pos_std_m: float = 0.04
@@ -52,6 +53,8 @@ class LocalizerConfig:
     filter_margin_frac: float = MCLParams.filter_margin_frac
     tracking_filter: bool = MCLParams.tracking_filter
     tracking_filter_max_sensors: int = MCLParams.tracking_filter_max_sensors
+    search_power: int | None = None
+    estimate: str | None = None
     localized_rule: str = "calibrated"
     calibration_poses: int = 256
     localized_probability: float | None = None
@@ -62,7 +65,7 @@ class LocalizerConfig:
     group_radius_m: float | None = None
     noise_distance: float | None = None
     noise_turn: float | None = None
-    noise_xy_m: float = Kinematics.noise_xy_m
+    noise_xy_m: float | None = None
     noise_theta_rad: float = Kinematics.noise_theta_rad
     model: str = "table"
     table_cell_m: float | None = None
@@ -74,14 +77,19 @@ class LocalizerConfig:
     sigma_hit_m: float = 0.05
     z_hit: float = 0.9
     z_rand: float = 0.1
-    min_particles: int = 100
+    min_particles: int | None = None
     kld_err: float = 0.05
     kld_z: float = 2.33
     kld_bin_m: float = 0.05
     kld_bin_rad: float = math.radians(10.0)
     alpha_slow: float = 0.001
     alpha_fast: float = 0.1
-    likelihood: str = "beam"              # measured better than "field" on the Trinity tour
+    likelihood: str = "beam"              # measured better than "field" on the Trinity tour; "cone": several beams
+    recovery: str = "augmented"           # "augmented": w_slow / w_fast of the readings' mean likelihood
+    recovery_fraction: float = 0.05       # at most this share of the particles re-drawn uniformly per cycle
+    localized_travel_m: float | None = None
+    cone_beams: int = 5
+    likelihood_beams: int | None = None
 
     @property
     def needs_calibration(self) -> bool:
@@ -90,23 +98,33 @@ class LocalizerConfig:
             self.localized_probability, self.localized_dispersion_m, self.group_similarity, self.group_radius_m,
             self.relocalize_below)
 
-    def resolved(self, robot: Any, bounds_m: tuple, calibration: Any = None) -> "LocalizerConfig":
+    def resolved(self, robot: Any, bounds_m: tuple, calibration: Any = None,
+                 free_area_m2: float | None = None) -> "LocalizerConfig":
         """This config with every None derived: the rule from `calibration` (a localizer.calibration.Calibration,
         needed when needs_calibration) or the thesis's constants, the motion noise from the robot's encoder
-        errors, the table cell from the map's bounds. The derivations: docs/localizer-calibration.md."""
+        errors, the table cell from the map's bounds, the particle count from the free area (500 when it is
+        not given). The derivations: docs/localizer-calibration.md."""
         if self.needs_calibration and calibration is None:
             raise ValueError("the calibrated rule needs a Calibration (localizer.calibration.calibrate)")
         if self.localized_rule == "calibrated" and calibration is not None:
             derived = calibrated_rule(calibration)
+            derived.update(calibrated_search(calibration))
         else:
             derived = {"localized_probability": LocalizedRule.probability,
                        "localized_dispersion_m": LocalizedRule.dispersion_m,
                        "group_similarity": LocalizedRule.group_similarity,
                        "group_radius_m": LocalizedRule.group_radius_m,
-                       "relocalize_below": MCLParams.relocalize_below}
+                       "relocalize_below": MCLParams.relocalize_below,
+                       "search_power": MCLParams.search_power, "estimate": "best",
+                       "noise_xy_m": Kinematics.noise_xy_m, "localized_travel_m": 0.0, "likelihood_beams": 0,
+                       "min_particles": MIN_PARTICLES}
         turn_error = robot.steer_encoder_error_rel if robot.kind == "ackermann" else robot.encoder_error_rel
         derived.update(noise_distance=robot.encoder_error_rel, noise_turn=turn_error,
-                       table_cell_m=self.table_cell(bounds_m))
+                       table_cell_m=self.table_cell(bounds_m),
+                       particles=particles_for(free_area_m2) if free_area_m2 is not None else MCLParams.n_particles)
+        if self.localized_rule == "calibrated" and calibration is not None and self.min_particles is None:
+            n = int(self.particles or derived["particles"])
+            derived["min_particles"] = min(n, max(MIN_PARTICLES, n // MIN_PARTICLES_SHARE))
         return replace(self, **{k: v for k, v in derived.items() if getattr(self, k) is None})
 
     def table_cell(self, bounds_m: tuple) -> float:
@@ -118,7 +136,8 @@ class LocalizerConfig:
     def mcl_params(self) -> MCLParams:
         return MCLParams(self.particles, self.selection_power, self.relocalize_below, self.relocalize_fraction,
                          self.distance_filter, self.filter_above, self.filter_margin_m, self.filter_margin_frac,
-                         self.tracking_filter, self.tracking_filter_max_sensors, self.rule())
+                         self.tracking_filter, self.tracking_filter_max_sensors, self.rule(),
+                         self.search_power or 1, self.estimate == "group_mean")
 
     def rule(self) -> LocalizedRule:
         return LocalizedRule(self.localized_probability, self.localized_dispersion_m, self.localized_grouped,
@@ -132,11 +151,51 @@ class LocalizerConfig:
 
 #: the calibrated rule's dispersion limit as a share of the resolution (Trinity: 5.7 cm -> 1.9 cm, the
 #: thesis's 2 cm; PIPCA: 24 cm -> 8 cm where the thesis measured 2.83 cm while localized and we used 10)
-DISPERSION_PER_RESOLUTION = 1.0 / 3.0
+DISPERSION_PER_RESOLUTION = 1.0 / 2.0
+#: the calibrated group radius in resolutions: the sensors cannot tell poses apart within about one resolution
+#: each way, and the motion noise spreads a converged cloud further (measured on generated floors: 2 L held
+#: 50-93 % of a laser cloud that was within 1 cm of the truth)
+GROUP_RADIUS_PER_RESOLUTION = 3.0
 #: the calibrated probability threshold in standard deviations of the true-pose similarity under its mean
-PROBABILITY_STDS = 0.5
+PROBABILITY_STDS = 1.0
 #: the smallest table cell the default picks; finer costs memory without changing a sonar's reading
 TABLE_CELL_MIN_M = 0.01
+
+
+#: AMCL's KLD minimum: the thesis's rule 100; the calibrated one a quarter of the maximum (a cloud shrunk to 100
+#: particles on a wrong pose of an aliased floor was rarely found again by the random injection)
+MIN_PARTICLES = 100
+MIN_PARTICLES_SHARE = 4
+#: the default particle count per square metre of free space, and its limits
+PARTICLES_PER_M2 = 200
+PARTICLES_MIN, PARTICLES_MAX = 500, 20000
+#: the calibrated search power: sim ** k with k = SEARCH_STDS * mean / std, so a particle one standard deviation
+#: of the true-pose similarity worse weighs exp(-SEARCH_STDS) as much; at most SEARCH_POWER_MAX
+SEARCH_STDS = 0.5
+SEARCH_POWER_MAX = 64
+#: the calibrated per-cycle position jitter as a share of the resolution
+JITTER_PER_RESOLUTION = 1.0 / 40.0
+#: travel before the first 'localized' under the calibrated rule, in resolutions (a still robot's
+#: readings cannot tell aliased places apart), at least LOCALIZED_TRAVEL_MIN_M
+LOCALIZED_TRAVEL_RESOLUTIONS = 10.0
+LOCALIZED_TRAVEL_MIN_M = 0.5
+#: AMCL under the calibrated rule: the log-likelihood of S > 4 readings is scaled by 4 / S (a 24-beam laser
+#: ring otherwise collapses a uniform cloud onto one particle in the first cycle; 8 still did, 2 was slow)
+LIKELIHOOD_BEAMS = 4
+
+
+def particles_for(free_area_m2: float) -> int:
+    """The default particle count: PARTICLES_PER_M2 per m² of free space within [PARTICLES_MIN, PARTICLES_MAX]."""
+    return int(min(PARTICLES_MAX, max(PARTICLES_MIN, round(PARTICLES_PER_M2 * free_area_m2))))
+
+
+def calibrated_search(calibration: Any) -> dict[str, Any]:
+    """The calibrated rule's search weights, estimate, jitter and travel (docs/localizer-calibration.md)."""
+    c = calibration
+    power = 1 if c.std <= 0 else int(min(SEARCH_POWER_MAX, max(1, round(SEARCH_STDS * c.mean / c.std))))
+    return {"search_power": power, "estimate": "group_mean", "noise_xy_m": JITTER_PER_RESOLUTION * c.resolution_m,
+            "localized_travel_m": max(LOCALIZED_TRAVEL_MIN_M, LOCALIZED_TRAVEL_RESOLUTIONS * c.resolution_m),
+            "likelihood_beams": LIKELIHOOD_BEAMS}
 
 
 def calibrated_rule(calibration: Any) -> dict[str, float]:
@@ -145,7 +204,7 @@ def calibrated_rule(calibration: Any) -> dict[str, float]:
     within one resolution of the best; the dispersion limit a third of the resolution."""
     c = calibration
     return {"localized_probability": c.mean - PROBABILITY_STDS * c.std, "relocalize_below": c.q01, "group_similarity": c.mean,
-            "group_radius_m": c.resolution_m, "localized_dispersion_m": DISPERSION_PER_RESOLUTION * c.resolution_m}
+            "group_radius_m": GROUP_RADIUS_PER_RESOLUTION * c.resolution_m, "localized_dispersion_m": DISPERSION_PER_RESOLUTION * c.resolution_m}
 
 
 def table_bytes(bounds_m: tuple, cell_m: float, n_theta: int) -> int:
@@ -166,9 +225,12 @@ def table_cell_for(bounds_m: tuple, n_theta: int, memory_mb: float) -> float:
 
 
 _FRACTIONS = {"init_probability", "relocalize_below", "relocalize_fraction", "filter_above", "localized_probability",
-              "localized_grouped", "group_similarity", "z_hit", "z_rand", "kld_err", "alpha_slow", "alpha_fast",
+              "localized_grouped", "group_similarity", "z_hit", "z_rand", "kld_err", "alpha_slow", "alpha_fast", "recovery_fraction",
               "noise_distance", "noise_turn", "filter_margin_frac"}
-_CHOICES = {"init": INITS, "model": MODELS, "likelihood": ("beam", "field"), "localized_rule": RULES}
+_CHOICES = {"init": INITS, "model": MODELS, "likelihood": ("beam", "field", "cone"), "recovery": ("augmented", "none"), "localized_rule": RULES,
+            "estimate": ESTIMATES}
+#: integer parameters whose default is derived (None)
+_INTEGERS = {"search_power", "particles", "cone_beams", "likelihood_beams", "min_particles"}
 
 
 def parse_config(file: str, params: Mapping[str, Any], impl: str = "thesis") -> LocalizerConfig:
@@ -192,7 +254,7 @@ def parse_config(file: str, params: Mapping[str, Any], impl: str = "thesis") -> 
         elif isinstance(default, bool):
             if not isinstance(value, bool):
                 raise ScenarioError(file, field, f"expected true or false, got {value!r}", f"write {key} = true")
-        elif isinstance(default, int):
+        elif isinstance(default, int) or key in _INTEGERS:
             if isinstance(value, bool) or not isinstance(value, int) or value < (0 if key == "init_region" else 1):
                 raise ScenarioError(file, field, f"expected a positive integer, got {value!r}", f"write {key} = <integer>")
         else:
@@ -210,7 +272,8 @@ def parse_config(file: str, params: Mapping[str, Any], impl: str = "thesis") -> 
     if config.init == "region" and config.init_region == 0:
         raise ScenarioError(file, "roles.localizer.init_region", "missing for init = \"region\"",
                             "give the id of a region of the regions DXF")
-    if config.impl == "amcl" and config.min_particles > config.particles:
+    if config.impl == "amcl" and None not in (config.particles, config.min_particles) and \
+            config.min_particles > config.particles:
         raise ScenarioError(file, "roles.localizer.min_particles", "larger than particles",
                             "keep min_particles <= particles (particles is the KLD maximum)")
     return config

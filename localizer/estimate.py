@@ -39,12 +39,24 @@ def dispersion(xy: np.ndarray, similarity: np.ndarray, best: int, rule: Localize
     return spread, grouped
 
 
-class RuleTracker:
-    """Counts the cycles in a row the localized rule has held."""
+def dispersion_about(xy: np.ndarray, similarity: np.ndarray, centre: np.ndarray, rule: LocalizedRule) -> tuple[float, float]:
+    """`dispersion` measured about a centre (2,) in metres (the estimate) instead of the best particle."""
+    d = np.sqrt((xy[:, 0] - centre[0]) ** 2 + (xy[:, 1] - centre[1]) ** 2)
+    group = similarity >= rule.group_similarity
+    spread = float(d[group].mean()) if group.any() else float(d.mean())
+    grouped = float(np.count_nonzero(d <= rule.group_radius_m)) / xy.shape[0]
+    return spread, grouped
 
-    def __init__(self, rule: LocalizedRule):
+
+class RuleTracker:
+    """Counts the cycles in a row the localized rule has held; 'localized' also needs travel_m >= min_travel_m
+    (the distance the robot has driven, kept up by the localizer role)."""
+
+    def __init__(self, rule: LocalizedRule, min_travel_m: float = 0.0):
         self.rule = rule
         self.streak = 0
+        self.min_travel_m = float(min_travel_m)
+        self.travel_m = 0.0
 
     def update(self, probability: float, dispersion_m: float, grouped: float) -> bool:
         self.streak = self.streak + 1 if self.rule.holds(probability, dispersion_m, grouped) else 0
@@ -52,7 +64,7 @@ class RuleTracker:
 
     @property
     def localized(self) -> bool:
-        return self.streak > self.rule.cycles
+        return self.streak > self.rule.cycles and self.travel_m >= self.min_travel_m
 
 
 def estimate_entry(pose: np.ndarray, probability: float, dispersion_m: float, grouped: float,

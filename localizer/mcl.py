@@ -41,7 +41,7 @@ import numpy as np
 
 from bus import detmath
 
-from localizer.estimate import LocalizedRule, RuleTracker, dispersion
+from localizer.estimate import LocalizedRule, RuleTracker, dispersion, dispersion_about
 from localizer.motion import Kinematics, move, wrap
 from localizer.sensor_model import SensorModel, sensor_origins
 from maps.polygon_map import FreeGrid
@@ -71,6 +71,8 @@ class MCLParams:
     tracking_filter: bool = True
     tracking_filter_max_sensors: int = 6
     rule: LocalizedRule = field(default_factory=LocalizedRule)
+    search_power: int = 1               # searching resamples in proportion to sim ** search_power (1: the thesis)
+    estimate_mean: bool = False         # the estimate: the best particle (False, the thesis) or group_mean
 
 
 @dataclass
@@ -165,7 +167,8 @@ class ThesisMCL:
         given sorted by decreasing sim.
         Returns (N,) indices into the sorted set."""
         n = sim.shape[0]
-        cumulative = np.cumsum(integer_power(sim, self.params.selection_power) if self.tracking else sim)
+        power = self.params.selection_power if self.tracking else self.params.search_power
+        cumulative = np.cumsum(integer_power(sim, power) if power != 1 else sim)
         total = cumulative[-1]
         if not total > 0:
             return np.arange(n)
@@ -187,6 +190,8 @@ class ThesisMCL:
         order = np.argsort(-particles[:, 3], kind="stable")
         particles, used, simulated = particles[order], used[order], simulated[order]
         best_pose, best_probability = particles[0, :3].copy(), float(particles[0, 3])
+        if p.estimate_mean:
+            best_pose = group_mean(particles, p.rule.group_radius_m, p.selection_power)
         filtered = np.flatnonzero(np.isfinite(readings_m) & ~used[0])
         relocalized = best_probability < p.relocalize_below
         if relocalized:
@@ -194,7 +199,10 @@ class ThesisMCL:
             if k:
                 particles[-k:] = self._uniform(k)
         self.particles = particles
-        spread, grouped = dispersion(particles[:, :2], particles[:, 3], 0, p.rule)
+        if p.estimate_mean:
+            spread, grouped = dispersion_about(particles[:, :2], particles[:, 3], best_pose[:2], p.rule)
+        else:
+            spread, grouped = dispersion(particles[:, :2], particles[:, 3], 0, p.rule)
         self.tracker.update(best_probability, spread, grouped)
         self.tracking = not relocalized and (self.tracking or self.tracker.localized)
         ox, oy = sensor_origins(best_pose[None, :], self.model.layout)
@@ -218,6 +226,19 @@ class ThesisMCL:
         self.particles = np.array(state["particles"], dtype=np.float64).reshape(-1, 4)
         self.tracker.streak = int(state["streak"])
         self.tracking = bool(state["tracking"])
+
+
+def group_mean(particles: np.ndarray, radius_m: float, power: int) -> np.ndarray:
+    """(N, 4) particles sorted best first -> (3,) mean pose of those within radius_m of the best, weighted by
+    probability ** power (θ by the circular mean): averages out the sensors' noise the single best keeps."""
+    best = particles[0]
+    near = (particles[:, 0] - best[0]) ** 2 + (particles[:, 1] - best[1]) ** 2 <= radius_m * radius_m
+    w = np.where(near, integer_power(particles[:, 3], max(1, power)), 0.0)
+    total = float(w.sum())
+    if not total > 0:
+        return best[:3].copy()
+    theta = detmath.atan2(float((w * detmath.sin(particles[:, 2])).sum()), float((w * detmath.cos(particles[:, 2])).sum()))
+    return np.array([float((w * particles[:, 0]).sum()) / total, float((w * particles[:, 1]).sum()) / total, float(theta)])
 
 
 def integer_power(x: np.ndarray, k: int) -> np.ndarray:

@@ -119,8 +119,11 @@ class Localizer(Participant):
         if given.needs_calibration:
             self.calibration = calibrate(model, self.base_plan.free_grid, self.base_plan.inside_grid, self.rng,
                                          given.calibration_poses)
-        self.config = given.resolved(self.robot, bounds, self.calibration)
+        free = self.base_plan.free_grid
+        self.config = given.resolved(self.robot, bounds, self.calibration, free.free_index.size * free.cell_m ** 2)
         self.filter = self._make_filter(self.base_plan, model)
+        self.travel_m = 0.0
+        self.filter.tracker.min_travel_m = 0.0 if self.config.init == "known" else float(self.config.localized_travel_m)
         self._initialise()
         self.last: dict | None = None
 
@@ -212,6 +215,9 @@ class Localizer(Participant):
             encoders = self._encoders(bb.get("world/encoders"))
             if encoders is not None:
                 self.filter.motion(encoders, self.ctx.dt_s)
+                self.travel_m += abs(sum(encoders.values())) / len(encoders) * self.ctx.dt_s \
+                    if self.robot.kind != "ackermann" else abs(encoders["speed_mps"]) * self.ctx.dt_s
+                self.filter.tracker.travel_m = self.travel_m
         readings = self._ranges(bb.get("world/ranges")) if bb.changed("world/ranges") else None
         if readings is not None:
             u = self.filter.update(readings)
@@ -245,11 +251,14 @@ class Localizer(Participant):
         arrays = ("pose", "filtered", "readings", "points", "longer")
         last = None if self.last is None else {k: (np.asarray(v) if k in arrays else v) for k, v in self.last.items()}
         return {"impl": self.config.impl, "filter": self.filter.state(), "rng": self.rng.state(),
-                "dropped": self.dropped, "map_version": self.map_version, "map_ops": self.map_ops, "last": last}
+                "dropped": self.dropped, "map_version": self.map_version, "map_ops": self.map_ops, "last": last,
+                "travel_m": self.travel_m}
 
     def restore(self, state: dict[str, Any]) -> None:
         self.rng.restore(state["rng"])
         self.dropped = int(state["dropped"])
+        self.travel_m = float(state.get("travel_m", 0.0))
+        self.filter.tracker.travel_m = self.travel_m
         if state.get("map_version") is not None:
             self._apply_map_updates({"version": state["map_version"], "ops": state["map_ops"]})
         last = state.get("last")

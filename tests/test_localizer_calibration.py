@@ -50,11 +50,11 @@ def calibrated_filter(seed, particles=300, **params):
 def test_the_calibrated_thresholds_come_from_the_measurement():
     _, config = calibrated_filter(1)
     c = CALIBRATION
-    assert config.localized_probability == pytest.approx(c.mean - 0.5 * c.std)
+    assert config.localized_probability == pytest.approx(c.mean - c.std)
     assert config.relocalize_below == c.q01 and config.group_similarity == c.mean
-    assert config.group_radius_m == c.resolution_m and config.localized_dispersion_m == pytest.approx(c.resolution_m / 3)
+    assert config.group_radius_m == pytest.approx(3 * c.resolution_m) and config.localized_dispersion_m == pytest.approx(c.resolution_m / 2)
     explicit = parse_config("t", {"localized_probability": 0.5}).resolved(ROBOT, PLAN.bounds_m, CALIBRATION)
-    assert explicit.localized_probability == 0.5 and explicit.group_radius_m == c.resolution_m
+    assert explicit.localized_probability == 0.5 and explicit.group_radius_m == pytest.approx(3 * c.resolution_m)
     thesis = parse_config("t", {"localized_rule": "thesis"}).resolved(ROBOT, PLAN.bounds_m)
     assert (thesis.localized_probability, thesis.localized_dispersion_m, thesis.group_similarity,
             thesis.group_radius_m, thesis.relocalize_below) == (0.90, 0.02, 0.95, 0.05, 0.77)
