@@ -173,8 +173,12 @@ PARTICLES_MIN, PARTICLES_MAX = 500, 20000
 #: of the true-pose similarity worse weighs exp(-SEARCH_STDS) as much; at most SEARCH_POWER_MAX
 SEARCH_STDS = 0.5
 SEARCH_POWER_MAX = 64
-#: the calibrated per-cycle position jitter as a share of the resolution
-JITTER_PER_RESOLUTION = 1.0 / 40.0
+#: the calibrated per-cycle position jitter: a quarter of the resolution, at most 5 mm (a laser cloud with
+#: L / 40 sat on a bump of the similarity 5-9 cm from the truth; with L / 4 it reached it)
+JITTER_PER_RESOLUTION = 1.0 / 4.0
+JITTER_MAX_M = 0.005
+#: the calibrated dispersion limit is at least this many jitters (the jitter alone spreads a cloud so far)
+DISPERSION_PER_JITTER = 5.0
 #: travel before the first 'localized' under the calibrated rule, in resolutions (a still robot's
 #: readings cannot tell aliased places apart), at least LOCALIZED_TRAVEL_MIN_M
 LOCALIZED_TRAVEL_RESOLUTIONS = 10.0
@@ -189,11 +193,15 @@ def particles_for(free_area_m2: float) -> int:
     return int(min(PARTICLES_MAX, max(PARTICLES_MIN, round(PARTICLES_PER_M2 * free_area_m2))))
 
 
+def calibrated_jitter(calibration: Any) -> float:
+    return min(JITTER_MAX_M, JITTER_PER_RESOLUTION * calibration.resolution_m)
+
+
 def calibrated_search(calibration: Any) -> dict[str, Any]:
     """The calibrated rule's search weights, estimate, jitter and travel (docs/localizer-calibration.md)."""
     c = calibration
     power = 1 if c.std <= 0 else int(min(SEARCH_POWER_MAX, max(1, round(SEARCH_STDS * c.mean / c.std))))
-    return {"search_power": power, "estimate": "group_mean", "noise_xy_m": JITTER_PER_RESOLUTION * c.resolution_m,
+    return {"search_power": power, "estimate": "group_mean", "noise_xy_m": calibrated_jitter(c),
             "localized_travel_m": max(LOCALIZED_TRAVEL_MIN_M, LOCALIZED_TRAVEL_RESOLUTIONS * c.resolution_m),
             "likelihood_beams": LIKELIHOOD_BEAMS}
 
@@ -204,7 +212,8 @@ def calibrated_rule(calibration: Any) -> dict[str, float]:
     within one resolution of the best; the dispersion limit a third of the resolution."""
     c = calibration
     return {"localized_probability": c.mean - PROBABILITY_STDS * c.std, "relocalize_below": c.q01, "group_similarity": c.mean,
-            "group_radius_m": GROUP_RADIUS_PER_RESOLUTION * c.resolution_m, "localized_dispersion_m": DISPERSION_PER_RESOLUTION * c.resolution_m}
+            "group_radius_m": GROUP_RADIUS_PER_RESOLUTION * c.resolution_m, "localized_dispersion_m": max(DISPERSION_PER_RESOLUTION * c.resolution_m,
+                                          DISPERSION_PER_JITTER * calibrated_jitter(c))}
 
 
 def table_bytes(bounds_m: tuple, cell_m: float, n_theta: int) -> int:

@@ -2,7 +2,7 @@
 
 `simrob experiment localize-generated [--floors N] [--seeds N] [--impl thesis|amcl] [--sizes 3x3,6x5]
 [--jobs N] [--json] [--png PATH] [--param KEY=VALUE]`: floor i (0 ≤ i < N) is scenarios.floorgen's floor of
-seed i and size i of the size list (cycled), so the kinematics and the sensors alternate; each floor runs
+size i mod K of the K sizes and seed i div K, so each size meets the kinematics and sensors in turn; each floor runs
 `--seeds` times (run seeds 1..N) from a uniform start with each implementation (both unless --impl).
 The localizer's parameters are the defaults (the calibrated rule) unless --param sets one. Per run:
 
@@ -44,10 +44,11 @@ def parse_sizes(text: str) -> list[tuple[float, float]]:
 
 
 def floor_scenarios(n_floors: int, sizes: list[tuple[float, float]], folder: Path) -> list[tuple[Path, Any]]:
-    """Generate and write floors 0..n_floors-1 under folder; [(scenario path, GeneratedFloor)]."""
+    """Generate and write floors 0..n_floors-1 under folder (floor i: size i mod len(sizes), seed i div len(sizes),
+    so every size meets both kinematics and both sensors); [(scenario path, GeneratedFloor)]."""
     out = []
     for i in range(n_floors):
-        floor = floorgen.generate(i, sizes[i % len(sizes)])
+        floor = floorgen.generate(i // len(sizes), sizes[i % len(sizes)])
         out.append((floorgen.write_floor(floor, folder / floor.name), floor))
     return out
 
