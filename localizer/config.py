@@ -86,7 +86,7 @@ class LocalizerConfig:
     alpha_fast: float = 0.1
     likelihood: str = "beam"              # measured better than "field" on the Trinity tour; "cone": several beams
     recovery: str = "augmented"           # "augmented": w_slow / w_fast of the readings' mean likelihood
-    recovery_fraction: float = 0.05       # at most this share of the particles re-drawn uniformly per cycle
+    recovery_fraction: float | None = None   # the share re-drawn per cycle while the readings contradict the estimate
     localized_travel_m: float | None = None
     cone_beams: int = 5
     likelihood_beams: int | None = None
@@ -117,7 +117,7 @@ class LocalizerConfig:
                        "relocalize_below": MCLParams.relocalize_below,
                        "search_power": MCLParams.search_power, "estimate": "best",
                        "noise_xy_m": Kinematics.noise_xy_m, "localized_travel_m": 0.0, "likelihood_beams": 0,
-                       "min_particles": MIN_PARTICLES}
+                       "min_particles": MIN_PARTICLES, "recovery_fraction": 0.0}
         turn_error = robot.steer_encoder_error_rel if robot.kind == "ackermann" else robot.encoder_error_rel
         derived.update(noise_distance=robot.encoder_error_rel, noise_turn=turn_error,
                        table_cell_m=self.table_cell(bounds_m),
@@ -186,6 +186,9 @@ LOCALIZED_TRAVEL_MIN_M = 0.5
 #: AMCL under the calibrated rule: the log-likelihood of S > 4 readings is scaled by 4 / S (a 24-beam laser
 #: ring otherwise collapses a uniform cloud onto one particle in the first cycle; 8 still did, 2 was slow)
 LIKELIHOOD_BEAMS = 4
+#: AMCL under the calibrated rule: the share of particles re-drawn per cycle while the estimate's smoothed
+#: similarity is under relocalize_below (the thesis's rule: 0, augmented MCL alone, as before)
+RECOVERY_FRACTION = 0.05
 
 
 def particles_for(free_area_m2: float) -> int:
@@ -203,7 +206,7 @@ def calibrated_search(calibration: Any) -> dict[str, Any]:
     power = 1 if c.std <= 0 else int(min(SEARCH_POWER_MAX, max(1, round(SEARCH_STDS * c.mean / c.std))))
     return {"search_power": power, "estimate": "group_mean", "noise_xy_m": calibrated_jitter(c),
             "localized_travel_m": max(LOCALIZED_TRAVEL_MIN_M, LOCALIZED_TRAVEL_RESOLUTIONS * c.resolution_m),
-            "likelihood_beams": LIKELIHOOD_BEAMS}
+            "likelihood_beams": LIKELIHOOD_BEAMS, "recovery_fraction": RECOVERY_FRACTION}
 
 
 def calibrated_rule(calibration: Any) -> dict[str, float]:
