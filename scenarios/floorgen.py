@@ -299,6 +299,27 @@ def _visit(room: _Room, yc: float, robot: Robot, clearance: float, side_choice: 
     return pieces, room.door_x
 
 
+def _return(pieces: list[dict], start: tuple[float, float, float], robot: Robot, clearance: float, fast: Any,
+            step: float) -> list[dict]:
+    """Turn round at the corridor's east end and drive back to the start's x, when that keeps the clearance
+    (Ackermann: a keyhole to whichever side fits; differential: on the spot); [] when neither fits."""
+    end = trace(pieces, start, robot, step)[-1]
+    r = robot.turn_radius_m
+    turns = [[{"turn_deg": 180.0, "radius_m": 0.0}]] if robot.kind == "differential" else \
+        [_keyhole(1, r), _keyhole(-1, r)]
+    foot = _footprint(robot).buffer(clearance)
+    for turn in turns:
+        back = round(float(end[0]) - start[0] - (2 * r if robot.kind == "ackermann" else 0.0), 3)
+        if back <= 0.01:
+            continue
+        trial = turn + [{"straight_m": back}]
+        poses = trace(trial, tuple(end), robot, step)
+        if not any(fast.intersects(affinity.translate(affinity.rotate(foot, th, origin=(0, 0), use_radians=True), x, y))
+                   for x, y, th in poses):
+            return trial
+    return []
+
+
 def generate(seed: int, size_m: Any) -> GeneratedFloor:
     """The floor of (seed, size_m = [width_m, depth_m]); ScenarioError for a size or seed out of range."""
     seed = check_seed(seed)
@@ -336,6 +357,7 @@ def generate(seed: int, size_m: Any) -> GeneratedFloor:
         visited.append(room.name)
     if x_end - x_now > 0.01:
         pieces.append({"straight_m": round(x_end - x_now, 3)})
+    pieces += _return(pieces, start, robot, clearance, fast, step)
     poses = trace(pieces, start, robot, step)
     min_clear = clearance_along(poses, robot, obstacles)
     if min_clear < clearance - 1e-6:

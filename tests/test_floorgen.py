@@ -49,19 +49,21 @@ def test_the_world_drives_the_tour_without_a_collision_and_ends_where_the_path_d
     floor = floorgen.generate(1, [3, 3])
     sc = load_scenario(floorgen.write_floor(floor, tmp_path / "f"))
     sc = replace(sc, roles=tuple(r for r in sc.roles if r.name != "localizer"))
-    seen = {"collisions": 0, "pose": None}
+    seen = {"collisions": 0, "pose": None, "farthest": 0.0}
+    x0, y0 = floor.start_pose[:2]
 
     def observer(tick, writes):
         if "world/collisions" in writes:
             seen["collisions"] = writes["world/collisions"]["count"]
         if "world/truth" in writes:
-            seen["pose"] = writes["world/truth"]["pose"]
+            seen["pose"] = pose = writes["world/truth"]["pose"]
+            seen["farthest"] = max(seen["farthest"], float(np.hypot(pose[0] - x0, pose[1] - y0)))
 
     run_scenario(sc, observer)
     assert seen["collisions"] == 0
     end = floorgen.trace(floor.path, floor.start_pose, floor.robot, 0.01)[-1]
     assert np.hypot(seen["pose"][0] - end[0], seen["pose"][1] - end[1]) < 0.25   # open loop, 1 % actuator noise
-    assert np.hypot(seen["pose"][0] - floor.start_pose[0], seen["pose"][1] - floor.start_pose[1]) > 1.0
+    assert seen["farthest"] > 1.5                  # it went somewhere (and drove the corridor back)
 
 
 def test_the_dxf_reads_back_through_the_loader_as_generated(tmp_path):

@@ -99,12 +99,13 @@ def test_amcl_escapes_a_confident_pose_one_metre_down_the_corridor(small_floor):
     """Started at 99 % one metre along the corridor from the truth: the readings' match at the estimate
     falls under the calibrated threshold, uniform particles are injected and the pose is found; without the
     recovery the cloud only drifts with its jitter (measured: found from cycle 53 and tracked within 1-2 cm
-    from cycle 225; without recovery 0.99 m down to 0.19 m at the end of the 313 cycles)."""
+    from cycle 225; without recovery 0.99 m down to 0.19 m by cycle 300, under 5 cm only at cycle 394 of 401)."""
     found = np.array(run_job(_wrong_start_job(small_floor, "augmented"))["series"]["error_m"])
     assert found[:5].min() > 0.6
     assert np.median(found[-40:]) < 0.05, f"median error of the last 40 cycles {np.median(found[-40:]):.3f} m"
     stuck = np.array(run_job(_wrong_start_job(small_floor, "none"))["series"]["error_m"])
-    assert stuck.min() > 0.05, "without recovery the cloud only drifts (measured: 0.99 m to 0.19 m at the end)"
+    assert np.median(found[225:300]) < 0.05
+    assert stuck[:300].min() > 0.1, "without recovery the cloud only drifts (measured: 0.99 m to 0.19 m by cycle 300)"
 
 
 def test_a_generated_floor_runs_the_same_in_process_and_over_zenoh(small_floor, tmp_path):
