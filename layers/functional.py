@@ -148,7 +148,7 @@ class Functional(Participant):
         self.progress_tick = 0
         self.reverse_tick = 0
         self.region: dict | None = None
-        self.unlocalized_ticks = 0
+        self.failed_cycles = 0
         self.dropped = 0
 
     # --- reading the blackboard ---------------------------------------------------------------
@@ -165,6 +165,16 @@ class Functional(Participant):
             self.dropped += 1
             return None
         return x, y, theta, localized
+
+    @staticmethod
+    def _rule_failed(entry: Any) -> bool:
+        """The localized rule failed in this estimate's cycle (its streak is 0); a streak still growing back
+        after one failure (not yet `localized`) is not a failure. An entry without the streak counts as one."""
+        try:
+            streak = entry["cycles_localized"]
+        except (KeyError, TypeError):
+            return True
+        return isinstance(streak, bool) or not isinstance(streak, int) or streak <= 0
 
     def _plan(self, entry: Any) -> tuple[str, np.ndarray] | None:
         """The plan answering the current request: (status, (k, 2) waypoints), None for another or a bad one."""
@@ -242,9 +252,12 @@ class Functional(Participant):
             self._operator_goals(bb.get(c.key("events_key")))
         estimate = self._estimate(bb.get(c.key("estimate_key")))
         localized = estimate is not None and estimate[3]
-        self.unlocalized_ticks = 0 if localized else self.unlocalized_ticks + 1
+        if localized:
+            self.failed_cycles = 0
+        elif bb.changed(c.key("estimate_key")) and self._rule_failed(bb.get(c.key("estimate_key"))):
+            self.failed_cycles += 1
         holding = self.mode.state in (FOLLOWING, REVERSING) and \
-            self.unlocalized_ticks < round(c.lost_after_s / self.dt_s)
+            self.failed_cycles < round(c.lost_after_s / self.dt_s)
         ranges = self._ranges(bb.get(c.key("ranges_key"))) if bb.changed(c.key("ranges_key")) else None
         out: dict[str, Any] = {}
         if localized:
@@ -377,7 +390,7 @@ class Functional(Participant):
                 "request_id": self.request_id, "request_tick": self.request_tick, "plan_status": self.plan_status,
                 "close_ticks": self.close_ticks, "best_remaining_m": self.best_remaining_m,
                 "progress_tick": self.progress_tick, "reverse_tick": self.reverse_tick, "region": self.region,
-                "unlocalized_ticks": self.unlocalized_ticks,
+                "failed_cycles": self.failed_cycles,
                 "dropped": self.dropped, "waypoints": self.mida.waypoints_m, "waypoint_index": self.mida.index,
                 "plan_request_id": self.mida.request_id, "mmaa": self.mmaa.state()}
 
@@ -392,7 +405,7 @@ class Functional(Participant):
         self.progress_tick, self.reverse_tick = int(state["progress_tick"]), int(state["reverse_tick"])
         self.region = None if state["region"] is None else dict(state["region"])
         self.dropped = int(state["dropped"])
-        self.unlocalized_ticks = int(state["unlocalized_ticks"])
+        self.failed_cycles = int(state["failed_cycles"])
         self.mida.waypoints_m = np.array(state["waypoints"], dtype=np.float64).reshape(-1, 2)
         self.mida.index, self.mida.request_id = int(state["waypoint_index"]), int(state["plan_request_id"])
         self.mmaa.restore(state["mmaa"])

@@ -182,3 +182,70 @@ def plan_report(run_dir: str | Path, scenario) -> list[dict] | None:
     facts["planning"] = timings
     sidecar.write_text(json.dumps(facts, indent=1))
     return plans
+
+
+@dataclass(frozen=True)
+class NavigationTrace:
+    """Per tick of a recording (arrays of length n, one row per recorded tick): `tick`; `true_m` (n, 3) the
+    world's true pose x, y, theta written at that tick; `estimate_m` (n, 3) the localizer's estimate and
+    `localized` (n,) its flag; `state` (n,) the functional state, `reason` (n,) why it entered it,
+    `goal_index` (n,) the goal pursued (-1 none); `collisions` (n,) the world's count so far. Values not
+    written at a tick repeat the last one (NaN, "" or -1 before the first)."""
+
+    tick: "np.ndarray"
+    true_m: "np.ndarray"
+    estimate_m: "np.ndarray"
+    localized: "np.ndarray"
+    state: "np.ndarray"
+    reason: "np.ndarray"
+    goal_index: "np.ndarray"
+    collisions: "np.ndarray"
+
+    def error_m(self) -> "np.ndarray":
+        """(n,) the estimate's position error in metres against the truth it was made from: the estimate at
+        tick k comes from the sensing of tick k-1 (Jacobi), so it is compared with the truth of row k-1
+        (NaN in row 0)."""
+        import numpy as np
+        previous = np.vstack([np.full((1, 3), np.nan), self.true_m[:-1]])
+        return np.hypot(self.estimate_m[:, 0] - previous[:, 0], self.estimate_m[:, 1] - previous[:, 1])
+
+    def entered(self, state: str, reason: str | None = None) -> list[int]:
+        """Row indices where the functional state becomes `state` (with `reason`, when given)."""
+        out = []
+        for i in range(len(self.tick)):
+            changed = i == 0 or self.state[i] != self.state[i - 1] or self.reason[i] != self.reason[i - 1]
+            if changed and self.state[i] == state and (reason is None or self.reason[i] == reason):
+                out.append(i)
+        return out
+
+
+def navigation_trace(run_dir: str | Path) -> NavigationTrace:
+    """The NavigationTrace of a recorded run (world/truth, localizer/estimate, functional/state)."""
+    import numpy as np
+
+    from recorder.reader import RunReader
+
+    true = [math.nan] * 3
+    estimate = [math.nan] * 3
+    localized, state, reason, goal, collisions = False, "", "", -1, 0
+    rows: list[tuple] = []
+    for record in RunReader(run_dir, quiet=True).ticks():
+        writes = dict(record.writes)
+        if "world/truth" in writes:
+            true = [float(v) for v in reader_value(writes["world/truth"])["pose"]]
+        if "world/collisions" in writes:
+            collisions = int(reader_value(writes["world/collisions"])["count"])
+        if "localizer/estimate" in writes:
+            e = reader_value(writes["localizer/estimate"])
+            estimate, localized = [float(e["x_m"]), float(e["y_m"]), float(e["theta_rad"])], bool(e["localized"])
+        if "functional/state" in writes:
+            s = reader_value(writes["functional/state"])
+            state, reason, goal = str(s["state"]), str(s["reason"]), int(s["goal_index"])
+        rows.append((record.tick, *true, *estimate, localized, state, reason, goal, collisions))
+    columns = list(zip(*rows)) if rows else [()] * 12
+    return NavigationTrace(tick=np.array(columns[0], dtype=np.int64),
+                           true_m=np.array(columns[1:4], dtype=np.float64).T.reshape(-1, 3),
+                           estimate_m=np.array(columns[4:7], dtype=np.float64).T.reshape(-1, 3),
+                           localized=np.array(columns[7], dtype=bool), state=np.array(columns[8], dtype=str),
+                           reason=np.array(columns[9], dtype=str), goal_index=np.array(columns[10], dtype=np.int64),
+                           collisions=np.array(columns[11], dtype=np.int64))

@@ -94,9 +94,10 @@ class Driver:
         return out
 
 
-def estimate(x=1.15, y=0.68, theta=math.pi / 2, localized=True):
+def estimate(x=1.15, y=0.68, theta=math.pi / 2, localized=True, streak=None):
+    """A localizer/estimate; `streak` (cycles_localized) 20 when localized, else 0 (the rule failed)."""
     return {"x_m": x, "y_m": y, "theta_rad": theta, "probability": 0.95, "dispersion_m": 0.01, "grouped": 0.95,
-            "localized": localized, "cycles_localized": 20}
+            "localized": localized, "cycles_localized": (20 if localized else 0) if streak is None else streak}
 
 
 def test_reads_exclude_ground_truth_and_keys_are_params(tmp_path):
@@ -177,6 +178,21 @@ def test_a_short_loss_is_held_a_long_one_goes_back_to_wandering_and_asks_again(t
     assert states[:3] == ["following_plan"] * 3 and states[-1] == "wandering"
     out = driver.step(localizer__estimate=estimate())
     assert out["plan_request"]["reason"] == "relocalized" and out["plan_request"]["request_id"] == 2
+
+
+def test_only_cycles_where_the_rule_failed_count_towards_lost(tmp_path):
+    """One failed cycle, then the rule holds again while its streak grows back (not yet `localized`): the
+    plan is held however long that takes; two more failures (three in all, lost_after_s = 0.15) lose it."""
+    driver = Driver(load_scenario(write(tmp_path, "goals = [[1.15, 1.2]]\nlost_after_s = 0.15")))
+    driver.step()
+    driver.step(localizer__estimate=estimate())
+    driver.step(deliberative__plan={"request_id": 1, "status": "ok", "waypoints_m": np.array([[1.15, 1.2]])})
+    states = [driver.step(localizer__estimate=estimate(localized=False))["state"]["state"]]
+    states += [driver.step(localizer__estimate=estimate(localized=False, streak=k))["state"]["state"]
+               for k in range(1, 9)]
+    assert states == ["following_plan"] * 9
+    states = [driver.step(localizer__estimate=estimate(localized=False))["state"]["state"] for _ in range(2)]
+    assert states == ["following_plan", "wandering"]
 
 
 def test_mida_advances_past_reached_waypoints_never_past_the_goal():
