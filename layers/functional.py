@@ -91,8 +91,6 @@ def parse_config(file: str, params: Mapping[str, Any]) -> FunctionalConfig:
             mmaa[f.name] = t.number(f.name, default, non_negative=True)
         else:
             mmaa[f.name] = t.number(f.name, default, positive=True)
-    if mmaa["concavity"] > 1:
-        raise ScenarioError(file, "roles.functional.concavity", "must be in (0, 1]", "1 is the convex hull")
     keys = []
     for name, default in KEYS.items():
         key = params.get(name, default)
@@ -318,7 +316,8 @@ class Functional(Participant):
             angle = estimate[2] + self.layout.yaw_rad
             direction = np.column_stack([detmath.cos(angle), detmath.sin(angle)])
             usable = np.isfinite(ranges)
-            self.mmaa.carve(origins[usable], direction[usable], ranges[usable], self.layout.max_m[usable])
+            self.mmaa.carve(origins[usable], direction[usable], ranges[usable], self.layout.max_m[usable],
+                            self.layout.aperture_rad[usable])
 
     def _inputs(self, tick: int, estimate: tuple | None, localized: bool, ranges: np.ndarray | None,
                 plan_new: bool) -> Inputs:

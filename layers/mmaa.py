@@ -2,19 +2,25 @@
 mapped walls the sensors see through out of it (the thesis's future work, Tab. 7.10).
 
 Insertion, as the thesis describes it: each filtered reading of the best particle (a reading much
-shorter than the map predicts) is a point (x, y) where it hit. A new point within `merge_m` of a
-live one refreshes that one (its life back to T, the duplicate dropped); otherwise it joins the live
-list LP with life T. Every reading decrements every life; at 0 a point leaves LP. Every N readings
-the live points seen at least `min_hits` times move to the definitive list LD. LD is grouped by
-nearest neighbour (single linkage at `cluster_m`), each group outlined (concave hull, a band of
-`pad_m`) and simplified by Douglas–Peucker (`simplify_m`) into a polygon; the polygons enter the map
-when a plan ends or when a confirmed point of LD lies within `path_clearance_m` of the path still to
-drive (which also asks for a new plan).
+shorter than the map predicts) is a point (x, y) where it hit. A new point within `merge_m` +
+`merge_range_frac` x its range of a live one refreshes that one (its life back to T; the two merge
+into their mean position, weighted by the hits); otherwise it joins the live list LP with life T.
+Every reading decrements every life; at 0 a point leaves LP. Every N readings the live points seen
+at least `min_hits` times move to the definitive list LD (merged the same way). LD is grouped by
+nearest neighbour (single linkage at `cluster_m`), each group outlined as a band `pad_m` wide on
+either side of the segments joining its points within `cluster_m` (the faces the sensors saw; the
+band's outer ring, holes filled) and simplified by Douglas–Peucker (`simplify_m`) into a polygon; the polygons enter the
+map when a plan ends or when a confirmed point of LD lies within `path_clearance_m` of the path still
+to drive (which also asks for a new plan).
 
-Moving obstacles stay out: besides the short life in LP, every reading of every sensor (from the
-estimated pose) carves free space along its axis up to the reading; an LD point carved `carve_misses`
-times (a mover that walked away) is dropped, and only LD points that have survived
-`confirm_readings` readings count. A polygon already in the map that later readings see through
+Moving obstacles stay out, and smeared hits are cleaned: a sonar returns the nearest echo in its cone,
+so every reading of every sensor (from the estimated pose) carves free space in its cone up to the
+reading minus `carve_margin_m` (the cone at least `carve_width_m` and at most `carve_cone_max_m`
+wide). A near reading takes precedence over a far one: a point is carved only by a cone that passes
+it no farther away than the range the point was seen from (a hit placed on a far sensor's axis, off
+the real face, is cleaned by nearer readings; a near hit is not erased by a far cone's random rays
+that missed it). A live point carved leaves LP; an LD point carved `carve_misses` times (a mover
+that walked away) is dropped, and only LD points that have survived `confirm_readings` readings count. A polygon already in the map that later readings see through
 (`filtered.longer`) `removal_evidence` times more often than they end on it is taken out again.
 
 Removal: a filtered reading longer than the map predicts crosses the mapped walls between the sensor
@@ -25,7 +31,7 @@ against it; a piece whose evidence exceeds its confirmations by `removal_evidenc
 wall is cut back to its remaining runs (`remove` of the wall's id, `add` of `<id>~<j>` per run: open
 chains, or boxes `wall_thickness_m` thick when that is given).
 
-All geometry is + - * / and sqrt on float64, except the outlines (GEOS, double precision, no
+All geometry is + - * / and sqrt on float64 (the cones' tangent from bus.detmath), except the outlines (GEOS, double precision, no
 run-time dispatch).
 """
 from __future__ import annotations
@@ -36,8 +42,9 @@ from typing import Any, Sequence
 import numpy as np
 import shapely
 import shapely.ops
-from shapely.geometry import LineString, MultiPoint, Polygon
+from shapely.geometry import LineString, Polygon
 
+from bus import detmath
 from maps.polygon_map import Wall
 
 PREFIX = "mmaa_"
@@ -50,15 +57,16 @@ class MMAAConfig:
     life_readings: int = 5
     commit_every: int = 20
     merge_m: float = 0.01
+    merge_range_frac: float = 0.10
     min_hits: int = 2
-    cluster_m: float = 0.05
+    cluster_m: float = 0.08
     min_cluster_points: int = 4
-    concavity: float = 0.6
     pad_m: float = 0.01
     simplify_m: float = 0.01
     path_clearance_m: float = 0.06
     confirm_readings: int = 20
     carve_width_m: float = 0.01
+    carve_cone_max_m: float = 0.30
     carve_margin_m: float = 0.03
     carve_misses: int = 2
     removal_evidence: int = 6
@@ -126,13 +134,30 @@ def cluster(points: np.ndarray, radius_m: float) -> np.ndarray:
     return labels
 
 
+def neighbour_edges(points: np.ndarray, radius_m: float) -> list[tuple[int, int]]:
+    """(n, 2) -> every pair (i, j), i < j, of points within radius_m of each other, in index order."""
+    dx = points[:, 0:1] - points[None, :, 0]
+    dy = points[:, 1:2] - points[None, :, 1]
+    near = np.triu(dx * dx + dy * dy <= radius_m * radius_m, k=1)
+    return [(int(i), int(j)) for i, j in zip(*np.nonzero(near))]
+
+
 def outline(points: np.ndarray, config: MMAAConfig) -> np.ndarray | None:
-    """(n, 2) points of one obstacle -> (k, 2) polygon outline (counter-clockwise, not closed), or None
-    when the points do not make one."""
+    """(n, 2) points of one obstacle -> (k, 2) polygon outline (counter-clockwise, not closed): the outer
+    ring of a band pad_m either side of the segments joining the points within cluster_m of each other
+    (the faces seen; a face seen all round closes and is filled), simplified; None when the points do not
+    make one."""
     if points.shape[0] < config.min_cluster_points:
         return None
-    hull = shapely.concave_hull(MultiPoint([tuple(p) for p in points.tolist()]), ratio=config.concavity)
-    shape = hull.buffer(config.pad_m, quad_segs=2).simplify(config.simplify_m, preserve_topology=True)
+    edges = [(tuple(points[i]), tuple(points[j])) for i, j in neighbour_edges(points, config.cluster_m)]
+    if not edges:
+        return None
+    band = shapely.geometry.MultiLineString(edges).buffer(config.pad_m, quad_segs=2)
+    if not isinstance(band, Polygon):
+        band = max(getattr(band, "geoms", []), key=lambda g: g.area, default=None)
+    if band is None or band.is_empty:
+        return None
+    shape = Polygon(band.exterior).simplify(config.simplify_m, preserve_topology=True)
     if not isinstance(shape, Polygon) or shape.is_empty or shape.area <= 0:
         return None
     ring = shapely.geometry.polygon.orient(shape, 1.0).exterior
@@ -160,7 +185,10 @@ class ChangeMonitor:
         self.live = np.zeros((0, 2))
         self.live_life = np.zeros(0, dtype=np.int64)
         self.live_hits = np.zeros(0, dtype=np.int64)
+        self.live_range = np.zeros(0)           # the shortest range each live point was seen from (m)
         self.definitive = np.zeros((0, 2))
+        self.def_hits = np.zeros(0, dtype=np.int64)
+        self.def_range = np.zeros(0)
         self.def_misses = np.zeros(0, dtype=np.int64)
         self.def_since = np.zeros(0, dtype=np.int64)
         self.inserted: list[Inserted] = []
@@ -195,20 +223,19 @@ class ChangeMonitor:
         self.readings += 1
         self.live_life = self.live_life - 1
         shorter = ~longer & (readings_m < max_range_m)
-        for p in points_m[shorter]:
-            if self.live.shape[0]:
-                dx, dy = self.live[:, 0] - p[0], self.live[:, 1] - p[1]
-                d2 = dx * dx + dy * dy
-                near = int(np.argmin(d2))
-                if d2[near] <= c.merge_m * c.merge_m:
-                    self.live_life[near] = c.life_readings
-                    self.live_hits[near] += 1
-                    continue
+        for p, r in zip(points_m[shorter], readings_m[shorter]):
+            near = self._merge_index(self.live, p, r)
+            if near is not None:
+                self.live[near] = self._mean(self.live[near], int(self.live_hits[near]), p, 1)
+                self.live_life[near] = c.life_readings
+                self.live_hits[near] += 1
+                self.live_range[near] = min(self.live_range[near], r)
+                continue
             self.live = np.vstack([self.live, p[None, :]])
             self.live_life = np.append(self.live_life, c.life_readings)
             self.live_hits = np.append(self.live_hits, 1)
-        keep = self.live_life > 0
-        self.live, self.live_life, self.live_hits = self.live[keep], self.live_life[keep], self.live_hits[keep]
+            self.live_range = np.append(self.live_range, r)
+        self._keep_live(self.live_life > 0)
         if longer.any():
             o, h, r = origins_m[longer], points_m[longer], readings_m[longer]
             scale = np.clip((r - c.carve_margin_m) / np.where(r > 0, r, 1.0), 0.0, 1.0)
@@ -216,29 +243,58 @@ class ChangeMonitor:
         if self.readings % c.commit_every == 0:
             self._promote()
 
+    def _merge_index(self, points: np.ndarray, p: np.ndarray, range_m: float) -> int | None:
+        """The nearest of (n, 2) points within merge_m + merge_range_frac * range_m of p, or None."""
+        if points.shape[0] == 0:
+            return None
+        c = self.config
+        dx, dy = points[:, 0] - p[0], points[:, 1] - p[1]
+        d2 = dx * dx + dy * dy
+        near = int(np.argmin(d2))
+        radius = c.merge_m + c.merge_range_frac * float(range_m)
+        return near if d2[near] <= radius * radius else None
+
+    @staticmethod
+    def _mean(a: np.ndarray, a_hits: int, b: np.ndarray, b_hits: int) -> np.ndarray:
+        """The mean position of a (seen a_hits times) and b (b_hits times)."""
+        return (a * a_hits + b * b_hits) / (a_hits + b_hits)
+
+    def _keep_live(self, keep: np.ndarray) -> None:
+        self.live, self.live_life = self.live[keep], self.live_life[keep]
+        self.live_hits, self.live_range = self.live_hits[keep], self.live_range[keep]
+
+    def _keep_definitive(self, keep: np.ndarray) -> None:
+        self.definitive, self.def_misses, self.def_since = \
+            self.definitive[keep], self.def_misses[keep], self.def_since[keep]
+        self.def_hits, self.def_range = self.def_hits[keep], self.def_range[keep]
+
     def _promote(self) -> None:
-        """Every N readings: live points seen often enough move to LD (a duplicate of an LD point renews it)."""
+        """Every N readings: live points seen often enough move to LD (merged into an LD point as into LP,
+        which renews it)."""
         c = self.config
         move = self.live_hits >= c.min_hits
-        for p in self.live[move]:
-            if self.definitive.shape[0]:
-                dx, dy = self.definitive[:, 0] - p[0], self.definitive[:, 1] - p[1]
-                d2 = dx * dx + dy * dy
-                near = int(np.argmin(d2))
-                if d2[near] <= c.merge_m * c.merge_m:
-                    self.def_misses[near] = 0
-                    continue
+        for p, hits, r in zip(self.live[move], self.live_hits[move], self.live_range[move]):
+            near = self._merge_index(self.definitive, p, r)
+            if near is not None:
+                self.definitive[near] = self._mean(self.definitive[near], int(self.def_hits[near]), p, int(hits))
+                self.def_hits[near] += hits
+                self.def_range[near] = min(self.def_range[near], r)
+                self.def_misses[near] = 0
+                continue
             self.definitive = np.vstack([self.definitive, p[None, :]])
             self.def_misses = np.append(self.def_misses, 0)
             self.def_since = np.append(self.def_since, self.readings)
-        keep = ~move
-        self.live, self.live_life, self.live_hits = self.live[keep], self.live_life[keep], self.live_hits[keep]
+            self.def_hits = np.append(self.def_hits, hits)
+            self.def_range = np.append(self.def_range, r)
+        self._keep_live(~move)
 
     def carve(self, origins_m: np.ndarray, angles_cos_sin: np.ndarray, ranges_m: np.ndarray,
-              max_m: np.ndarray) -> None:
-        """Free space along every sensor's axis, from its (s, 2) origin in direction (s, 2) (cos, sin) up to
-        its (s,) reading minus carve_margin_m: live points there leave LP, LD points gain a miss. A
-        reading below its (s,) max_m that ends on a mapped wall confirms it (against its removal)."""
+              max_m: np.ndarray, aperture_rad: np.ndarray | None = None) -> None:
+        """Free space in every sensor's cone, from its (s, 2) origin in direction (s, 2) (cos, sin) up to
+        its (s,) reading minus carve_margin_m, the cone (s,) aperture_rad wide (None: only the axis, the
+        cone carve_width_m wide): live points there leave LP, LD points gain a miss; only points seen from
+        at least as far as the cone passes them (the near reading wins). A reading below its (s,) max_m
+        that ends on a mapped wall confirms it (against its removal)."""
         c = self.config
         reach = ranges_m - c.carve_margin_m
         ok = np.isfinite(ranges_m) & (reach > 0)
@@ -246,18 +302,31 @@ class ChangeMonitor:
             return
         hits = ok & (ranges_m < max_m)
         self._confirm(origins_m[hits], angles_cos_sin[hits], ranges_m[hits])
-        a = origins_m[ok]
-        b = a + angles_cos_sin[ok] * reach[ok, None]
+        if aperture_rad is None:
+            half = np.zeros(ranges_m.shape[0])
+        else:
+            a = 0.5 * np.asarray(aperture_rad, dtype=np.float64)
+            half = detmath.sin(a) / detmath.cos(a)
+        cones = (origins_m[ok], angles_cos_sin[ok], reach[ok], half[ok])
         if self.live.shape[0]:
-            d, _ = _segment_distance(self.live, a, b)
-            keep = ~(d <= c.carve_width_m).any(axis=1)
-            self.live, self.live_life, self.live_hits = self.live[keep], self.live_life[keep], self.live_hits[keep]
+            self._keep_live(~self._in_cones(self.live, self.live_range, *cones))
         if self.definitive.shape[0]:
-            d, _ = _segment_distance(self.definitive, a, b)
-            self.def_misses = self.def_misses + (d <= c.carve_width_m).any(axis=1)
-            keep = self.def_misses < c.carve_misses
-            self.definitive, self.def_misses, self.def_since = \
-                self.definitive[keep], self.def_misses[keep], self.def_since[keep]
+            self.def_misses = self.def_misses + self._in_cones(self.definitive, self.def_range, *cones)
+            self._keep_definitive(self.def_misses < c.carve_misses)
+
+    def _in_cones(self, points: np.ndarray, seen_from_m: np.ndarray, origins: np.ndarray, directions: np.ndarray,
+                  reach_m: np.ndarray, half_tan: np.ndarray) -> np.ndarray:
+        """(n,) bool: the point lies in a cone (apex origin, axis direction, length reach_m, half-width
+        t * half_tan at distance t, within [carve_width_m, carve_cone_max_m] / 2) no farther along its axis
+        than the range it was seen from."""
+        c = self.config
+        px = points[:, 0:1] - origins[None, :, 0]
+        py = points[:, 1:2] - origins[None, :, 1]
+        t = px * directions[None, :, 0] + py * directions[None, :, 1]
+        lateral = np.abs(px * directions[None, :, 1] - py * directions[None, :, 0])
+        width = np.clip(t * half_tan[None, :], 0.5 * c.carve_width_m, 0.5 * c.carve_cone_max_m)
+        inside = (t > 0) & (t <= reach_m[None, :]) & (lateral <= width) & (t <= seen_from_m[:, None])
+        return inside.any(axis=1)
 
     def confirmed(self) -> np.ndarray:
         """(m,) bool: the LD points that have survived confirm_readings readings."""
@@ -365,8 +434,7 @@ class ChangeMonitor:
             index = np.flatnonzero(confirmed)[used]
             keep = np.ones(self.definitive.shape[0], dtype=bool)
             keep[index] = False
-            self.definitive, self.def_misses, self.def_since = \
-                self.definitive[keep], self.def_misses[keep], self.def_since[keep]
+            self._keep_definitive(keep)
         if changed:
             self.version += 1
             self.ops = self._ops()
@@ -432,7 +500,8 @@ class ChangeMonitor:
 
     def state(self) -> dict[str, Any]:
         return {"readings": self.readings, "live": self.live, "live_life": self.live_life,
-                "live_hits": self.live_hits, "definitive": self.definitive, "def_misses": self.def_misses,
+                "live_hits": self.live_hits, "live_range": self.live_range, "definitive": self.definitive,
+                "def_hits": self.def_hits, "def_range": self.def_range, "def_misses": self.def_misses,
                 "def_since": self.def_since, "next_id": self.next_id, "version": self.version,
                 "removed": list(self.removed), "pieces": list(self._pieces), "gone": list(self._gone),
                 "seen": list(self._seen),
@@ -444,6 +513,9 @@ class ChangeMonitor:
         self.live = np.array(state["live"], dtype=np.float64).reshape(-1, 2)
         self.live_life = np.array(state["live_life"], dtype=np.int64)
         self.live_hits = np.array(state["live_hits"], dtype=np.int64)
+        self.live_range = np.array(state["live_range"], dtype=np.float64)
+        self.def_hits = np.array(state["def_hits"], dtype=np.int64)
+        self.def_range = np.array(state["def_range"], dtype=np.float64)
         self.definitive = np.array(state["definitive"], dtype=np.float64).reshape(-1, 2)
         self.def_misses = np.array(state["def_misses"], dtype=np.int64)
         self.def_since = np.array(state["def_since"], dtype=np.int64)

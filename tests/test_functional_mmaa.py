@@ -3,6 +3,7 @@ leaves nothing in the map, a wall the sensors see through leaves it; and the poi
 import math
 
 import numpy as np
+import pytest
 from shapely.geometry import LineString, Point, Polygon
 
 from layers.mmaa import ChangeMonitor, MMAAConfig, cluster, crossings
@@ -112,13 +113,24 @@ def test_a_mapped_wall_the_sensors_see_through_is_cut_back():
 
 
 def test_points_live_t_readings_and_duplicates_refresh():
+    """A new point within 1 cm + 10 % of its range of a live one merges into it (the mean position, its life
+    renewed); farther, or nearer the sensor with the same offset, it is a point of its own."""
     config = MMAAConfig(life_readings=5, commit_every=1000)
     monitor = ChangeMonitor(config, [])
     one = np.array([[1.0, 1.0]])
-    args = (np.zeros(1, bool), np.zeros((1, 2)), np.full(1, MAX_M), np.full(1, 0.5))
+    at = lambda range_m: (np.zeros(1, bool), np.zeros((1, 2)), np.full(1, MAX_M), np.full(1, range_m))  # noqa: E731
+    args = at(0.5)
     monitor.observe(one, *args)
-    monitor.observe(one + 0.004, *args)                          # a duplicate: refreshes, is dropped
-    assert monitor.live.shape == (1, 2) and monitor.live_hits[0] == 2 and np.all(monitor.live[0] == one[0])
+    monitor.observe(one + [0.04, 0.0], *at(0.5))                 # 4 cm off at 50 cm (radius 6 cm): merges
+    assert monitor.live.shape == (1, 2) and monitor.live_hits[0] == 2
+    assert monitor.live[0].tolist() == pytest.approx([1.02, 1.0])  # the mean of the two
+    monitor.observe(one + [0.02, 0.04], *at(0.1))                # 4 cm off at 10 cm (radius 2 cm): a new one
+    assert monitor.live.shape == (2, 2)
+    monitor.observe(np.zeros((0, 2)), np.zeros(0, bool), np.zeros((0, 2)), np.zeros(0), np.zeros(0))
+    monitor.observe(one + [0.02, 0.0], *args)                    # renews the first (life 5 again)
+    assert monitor.live_life.tolist() == [5, 3]
+    monitor = ChangeMonitor(config, [])
+    monitor.observe(one, *args)
     empty = (np.zeros((0, 2)), np.zeros(0, bool), np.zeros((0, 2)), np.zeros(0), np.zeros(0))
     for _ in range(4):
         monitor.observe(*empty)

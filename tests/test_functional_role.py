@@ -110,7 +110,7 @@ def test_reads_exclude_ground_truth_and_keys_are_params(tmp_path):
 @pytest.mark.parametrize("params, field", [
     ("goals = [[1.0]]", "goals[0]"), ("goals = 3", "goals"), ('goals = [[1.0, "a"]]', "goals[0]"),
     ("goal_tolerance_m = -0.1", "goal_tolerance_m"), ("life_readings = 0", "life_readings"),
-    ("concavity = 2.0", "concavity"), ('plan_key = "plan"', "plan_key"), ("speed = 1", "speed"),
+    ("merge_range_frac = -0.1", "merge_range_frac"), ('plan_key = "plan"', "plan_key"), ("speed = 1", "speed"),
     ("reverse_above_deg = 30", "ahead_below_deg"), ("reverse_above_rad = 120", "reverse_above_rad"),
 ])
 def test_bad_params_are_scenario_errors(tmp_path, params, field):
@@ -290,11 +290,11 @@ def test_an_imminent_collision_held_asks_for_a_new_plan_a_passing_one_does_not(t
 
 def test_a_static_obstacle_on_the_path_enters_the_map_and_asks_for_a_new_plan(tmp_path):
     driver = following(tmp_path)
-    wall = np.column_stack([np.linspace(1.10, 1.20, 6), np.full(6, 0.95)])       # across the path, 27 cm ahead
-    filtered = {"sensors": np.zeros(6, dtype=np.int64), "readings_m": np.full(6, 0.27), "points": wall,
-                "longer": np.zeros(6, dtype=bool)}
+    wall = np.column_stack([np.linspace(1.00, 1.30, 16), np.full(16, 0.95)])     # across the path, 27 cm ahead
+    filtered = {"sensors": np.zeros(16, dtype=np.int64), "readings_m": np.full(16, 0.27), "points": wall,
+                "longer": np.zeros(16, dtype=bool)}
     ranges = np.full(16, 0.5)
-    ranges[0] = 0.21                                          # the front sensor ends on the obstacle
+    ranges[[15, 0, 1]] = 0.21                                 # the front sensors' cones end on the obstacle
     outs = [driver.step(localizer__estimate=estimate(), localizer__filtered=filtered, world__ranges={"ranges_m": ranges})
             for _ in range(60)]
     changed = [o for o in outs if "plan_request" in o]
