@@ -58,7 +58,7 @@ class MMAAConfig:
     commit_every: int = 20
     merge_m: float = 0.01
     merge_range_frac: float = 0.10
-    min_hits: int = 2
+    min_hits: int = 4
     cluster_m: float = 0.08
     min_cluster_points: int = 4
     pad_m: float = 0.01

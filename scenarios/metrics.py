@@ -5,6 +5,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 
 @dataclass(frozen=True)
 class LocalizationMetrics:
@@ -192,20 +194,19 @@ class NavigationTrace:
     `goal_index` (n,) the goal pursued (-1 none); `collisions` (n,) the world's count so far. Values not
     written at a tick repeat the last one (NaN, "" or -1 before the first)."""
 
-    tick: "np.ndarray"
-    true_m: "np.ndarray"
-    estimate_m: "np.ndarray"
-    localized: "np.ndarray"
-    state: "np.ndarray"
-    reason: "np.ndarray"
-    goal_index: "np.ndarray"
-    collisions: "np.ndarray"
+    tick: np.ndarray
+    true_m: np.ndarray
+    estimate_m: np.ndarray
+    localized: np.ndarray
+    state: np.ndarray
+    reason: np.ndarray
+    goal_index: np.ndarray
+    collisions: np.ndarray
 
-    def error_m(self) -> "np.ndarray":
+    def error_m(self) -> np.ndarray:
         """(n,) the estimate's position error in metres against the truth it was made from: the estimate at
         tick k comes from the sensing of tick k-1 (Jacobi), so it is compared with the truth of row k-1
         (NaN in row 0)."""
-        import numpy as np
         previous = np.vstack([np.full((1, 3), np.nan), self.true_m[:-1]])
         return np.hypot(self.estimate_m[:, 0] - previous[:, 0], self.estimate_m[:, 1] - previous[:, 1])
 
@@ -221,8 +222,6 @@ class NavigationTrace:
 
 def navigation_trace(run_dir: str | Path) -> NavigationTrace:
     """The NavigationTrace of a recorded run (world/truth, localizer/estimate, functional/state)."""
-    import numpy as np
-
     from recorder.reader import RunReader
 
     true = [math.nan] * 3

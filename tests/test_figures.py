@@ -207,3 +207,30 @@ def test_navigation_figures_draw_their_json(tmp_path):
     check_png(figures.write("navigate-moving", tour, tmp_path / "moving.png"))
     heights = [p.get_height() for p in figures.FIGURES["navigate-moving"](tour).axes[0].patches]
     assert heights == [5, 4, 0, 1]
+
+
+def test_navigate_global_figure_draws_its_json(tmp_path):
+    """Shaped as `simrob experiment navigate-global --json` prints it: the bars and points are its numbers."""
+    goals = [{"goal_index": i, "tick": 500 + 300 * i, "true_distance_m": 0.01 * (i + 1), "error_m": 0.01}
+             for i in range(3)]
+    runs = [{"job": {"seed": 1, "kidnap_tick": None}, "cycles_to_localize": 420, "goals_reached": 3, "goals": goals,
+             "collisions": 0, "relocalizations": 0},
+            {"job": {"seed": 1, "kidnap_tick": 900}, "cycles_to_localize": 420, "goals_reached": 2,
+             "goals": goals[:2], "collisions": 1, "relocalizations": 1, "kidnap": {"tick": 900}}]
+    check_png(figures.write("navigate-global", runs, tmp_path / "global.png"))
+    fig = figures.FIGURES["navigate-global"](runs)
+    assert [p.get_height() for p in fig.axes[0].patches] == [3, 2, 0, 1]
+    assert [t.get_text() for t in fig.axes[0].get_xticklabels()] == ["1", "1k"]
+    assert fig.axes[1].lines[0].get_ydata().tolist() == pytest.approx([1.0, 2.0, 3.0])
+
+
+def test_map_update_figure_draws_its_json(tmp_path):
+    """Shaped as `simrob experiment map-update --json` prints it: one bar per object, its distance in cm."""
+    runs = [{"job": {"world": "trinity_furniture", "seed": 1},
+             "objects": [{"name": "table", "inserted": "mmaa_0", "distance_m": 0.025, "on_object": 0.6},
+                         {"name": "sofa", "inserted": None}], "stray": ["mmaa_3"], "movers_inserted": {}}]
+    check_png(figures.write("map-update", runs, tmp_path / "map.png"))
+    fig = figures.FIGURES["map-update"](runs)
+    heights = [p.get_height() for p in fig.axes[0].patches]
+    assert heights[0] == pytest.approx(2.5) and math.isnan(heights[1])
+    assert "stray polygons: 1" in fig.axes[0].get_title() and "not inserted: 1" in fig.axes[0].get_title()

@@ -109,3 +109,15 @@ def test_navigation_counts_goals_reached_against_the_truth_requests_by_reason_an
 def test_a_run_without_a_functional_layer_has_no_navigation_metrics(tmp_path):
     from scenarios.metrics import navigation_metrics
     assert navigation_metrics(record(tmp_path)) is None
+
+
+def test_navigation_trace_pairs_each_estimate_with_the_truth_it_was_made_from(tmp_path):
+    from scenarios.metrics import navigation_trace
+    trace = navigation_trace(record(tmp_path))
+    assert trace.tick.tolist() == list(range(len(ERRORS_M)))
+    assert trace.true_m[:, 0].tolist() == pytest.approx([0.1 * k for k in range(len(ERRORS_M))])
+    errors = trace.error_m()
+    assert math.isnan(errors[0]) and errors[1:].tolist() == pytest.approx(ERRORS_M[1:])
+    assert trace.localized.tolist() == [k >= LOCALIZED_FROM for k in range(len(ERRORS_M))]
+    assert trace.collisions.tolist() == [0] * 6 + [1, 1, 2, 2]
+    assert set(trace.state.tolist()) == {""} and trace.entered("wandering") == []

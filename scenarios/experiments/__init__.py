@@ -266,6 +266,12 @@ def _indexed_run(item: tuple[int, dict]) -> tuple[int, dict]:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == "navigate-global":             # unknown start and a kidnap (ours)
+        from scenarios.experiments import navigation_global
+        return navigation_global.main(argv)
+    if argv and argv[0] == "map-update":                  # MMAA against the world's truth (ours)
+        from scenarios.experiments import map_update
+        return map_update.main(argv)
     if argv and argv[0].startswith("navigate-"):          # the five-role stack's experiments (§7.2)
         from scenarios.experiments import navigation
         return navigation.main(argv)

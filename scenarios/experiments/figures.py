@@ -298,3 +298,52 @@ def navigate_unmapped(results: list[dict]) -> Figure:
 @figure_of("navigate-moving")
 def navigate_moving(results: list[dict]) -> Figure:
     return _navigate_tour(results, "§7.2.3: five goals among seven moving people")
+
+
+@figure_of("navigate-global")
+def navigate_global(results: list[dict]) -> Figure:
+    """Unknown start (and the kidnap): goals reached and collisions per run; true distance at each goal."""
+    labels = [f"{r['job']['seed']}{'k' if 'kidnap' in r else ''}" for r in results]
+    fig, axes = plotting.figure(1, 2, height_in=2.6)
+    x = np.arange(len(results))
+    axes[0].bar(x - 0.2, [r["goals_reached"] for r in results], 0.4, color=plotting.OURS, label="goals reached")
+    axes[0].bar(x + 0.2, [r["collisions"] for r in results], 0.4, color=plotting.THIRD, label="collisions")
+    axes[0].set_xticks(x, labels)
+    axes[0].set_xlabel("seed (k: kidnapped)")
+    axes[0].set_ylabel("count")
+    axes[0].legend(fontsize=7)
+    for r, label in zip(results, labels):
+        goals = r["goals"]
+        axes[1].plot([g["goal_index"] + 1 for g in goals], [100 * g["true_distance_m"] for g in goals], "o-",
+                     markersize=3, linewidth=0.8, label=label)
+    axes[1].set_xlabel("goal")
+    axes[1].set_ylabel("true distance at the goal (cm)")
+    localized = [r["cycles_to_localize"] for r in results if r["cycles_to_localize"] is not None]
+    axes[1].set_title(f"localized after {min(localized, default='-')}-{max(localized, default='-')} cycles",
+                      fontsize=8)
+    axes[1].legend(fontsize=6)
+    fig.suptitle("Ten goals of Tab. 7.8 from an unknown start, one run each", fontsize=9.5)
+    return fig
+
+
+@figure_of("map-update")
+def map_update(results: list[dict]) -> Figure:
+    """MMAA: per object of each run, the farthest vertex of its inserted polygon from the true outline."""
+    fig, axes = plotting.figure(1, 1, height_in=2.6)
+    ax = axes[0]
+    labels, values = [], []
+    for r in results:
+        for o in r["objects"]:
+            labels.append(f"{o['name']}\n{r['job']['world']} {r['job']['seed']}")
+            values.append(math.nan if o["inserted"] is None else 100 * o["distance_m"])
+    ax.bar(range(len(values)), values, color=plotting.OURS)
+    ax.axhline(3.0, color=plotting.THESIS, linestyle="--", linewidth=1, label="3 cm")
+    ax.set_xticks(range(len(values)), labels, fontsize=6)
+    ax.set_ylabel("inserted polygon to true outline (cm)")
+    movers = sum(len(r["movers_inserted"]) for r in results)
+    stray = sum(len(r["stray"]) for r in results)
+    ax.set_title(f"movers ever inserted: {movers}; stray polygons: {stray}; not inserted: "
+                 f"{sum(math.isnan(v) for v in values)}", fontsize=8)
+    ax.legend(fontsize=7)
+    fig.suptitle("Map update (MMAA): unmapped furniture inserted, movers kept out", fontsize=9.5)
+    return fig
