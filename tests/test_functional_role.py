@@ -94,9 +94,10 @@ class Driver:
         return out
 
 
-def estimate(x=1.15, y=0.68, theta=math.pi / 2, localized=True):
+def estimate(x=1.15, y=0.68, theta=math.pi / 2, localized=True, streak=None):
+    """A localizer/estimate; `streak` (cycles_localized) 20 when localized, else 0 (the rule failed)."""
     return {"x_m": x, "y_m": y, "theta_rad": theta, "probability": 0.95, "dispersion_m": 0.01, "grouped": 0.95,
-            "localized": localized, "cycles_localized": 20}
+            "localized": localized, "cycles_localized": (20 if localized else 0) if streak is None else streak}
 
 
 def test_reads_exclude_ground_truth_and_keys_are_params(tmp_path):
@@ -109,7 +110,7 @@ def test_reads_exclude_ground_truth_and_keys_are_params(tmp_path):
 @pytest.mark.parametrize("params, field", [
     ("goals = [[1.0]]", "goals[0]"), ("goals = 3", "goals"), ('goals = [[1.0, "a"]]', "goals[0]"),
     ("goal_tolerance_m = -0.1", "goal_tolerance_m"), ("life_readings = 0", "life_readings"),
-    ("concavity = 2.0", "concavity"), ('plan_key = "plan"', "plan_key"), ("speed = 1", "speed"),
+    ("merge_range_frac = -0.1", "merge_range_frac"), ('plan_key = "plan"', "plan_key"), ("speed = 1", "speed"),
     ("reverse_above_deg = 30", "ahead_below_deg"), ("reverse_above_rad = 120", "reverse_above_rad"),
 ])
 def test_bad_params_are_scenario_errors(tmp_path, params, field):
@@ -177,6 +178,21 @@ def test_a_short_loss_is_held_a_long_one_goes_back_to_wandering_and_asks_again(t
     assert states[:3] == ["following_plan"] * 3 and states[-1] == "wandering"
     out = driver.step(localizer__estimate=estimate())
     assert out["plan_request"]["reason"] == "relocalized" and out["plan_request"]["request_id"] == 2
+
+
+def test_only_cycles_where_the_rule_failed_count_towards_lost(tmp_path):
+    """One failed cycle, then the rule holds again while its streak grows back (not yet `localized`): the
+    plan is held however long that takes; two more failures (three in all, lost_after_s = 0.15) lose it."""
+    driver = Driver(load_scenario(write(tmp_path, "goals = [[1.15, 1.2]]\nlost_after_s = 0.15")))
+    driver.step()
+    driver.step(localizer__estimate=estimate())
+    driver.step(deliberative__plan={"request_id": 1, "status": "ok", "waypoints_m": np.array([[1.15, 1.2]])})
+    states = [driver.step(localizer__estimate=estimate(localized=False))["state"]["state"]]
+    states += [driver.step(localizer__estimate=estimate(localized=False, streak=k))["state"]["state"]
+               for k in range(1, 9)]
+    assert states == ["following_plan"] * 9
+    states = [driver.step(localizer__estimate=estimate(localized=False))["state"]["state"] for _ in range(2)]
+    assert states == ["following_plan", "wandering"]
 
 
 def test_mida_advances_past_reached_waypoints_never_past_the_goal():
@@ -274,11 +290,11 @@ def test_an_imminent_collision_held_asks_for_a_new_plan_a_passing_one_does_not(t
 
 def test_a_static_obstacle_on_the_path_enters_the_map_and_asks_for_a_new_plan(tmp_path):
     driver = following(tmp_path)
-    wall = np.column_stack([np.linspace(1.10, 1.20, 6), np.full(6, 0.95)])       # across the path, 27 cm ahead
-    filtered = {"sensors": np.zeros(6, dtype=np.int64), "readings_m": np.full(6, 0.27), "points": wall,
-                "longer": np.zeros(6, dtype=bool)}
+    wall = np.column_stack([np.linspace(1.00, 1.30, 16), np.full(16, 0.95)])     # across the path, 27 cm ahead
+    filtered = {"sensors": np.zeros(16, dtype=np.int64), "readings_m": np.full(16, 0.27), "points": wall,
+                "longer": np.zeros(16, dtype=bool)}
     ranges = np.full(16, 0.5)
-    ranges[0] = 0.21                                          # the front sensor ends on the obstacle
+    ranges[[15, 0, 1]] = 0.21                                 # the front sensors' cones end on the obstacle
     outs = [driver.step(localizer__estimate=estimate(), localizer__filtered=filtered, world__ranges={"ranges_m": ranges})
             for _ in range(60)]
     changed = [o for o in outs if "plan_request" in o]
