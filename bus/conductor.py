@@ -82,7 +82,7 @@ class Conductor:
         self._regrant_armed = False
         self.times = TickTimes()  # codec: done decoding, folding, grant encoding; step: scheduling
         self.dropped = 0
-        self.swap_requests: dict[str, dict] = {}
+        self.swap_requests: dict[str, dict] = {}   # nonce -> request: a role may have several, at other ticks
         self.swapping: dict | None = None      # the swap in progress: role, impl, nonce, tick, phase
         self.swaps: list[dict] = []            # swaps done: role, impl, tick (the first tick of the new one)
         self.faults: list[dict] = []           # roles that vanished or came back: role, kind, tick
@@ -184,19 +184,17 @@ class Conductor:
                 or not (at_tick is None or isinstance(at_tick, int))):
             self.dropped += 1
             return
-        self.swap_requests[role] = {"role": role, "nonce": nonce, "impl": impl, "at_tick": at_tick}
+        self.swap_requests[nonce] = {"role": role, "nonce": nonce, "impl": impl, "at_tick": at_tick}
 
     def _due_swap(self, tick: int) -> dict | None:
         """The swap to carry out before granting `tick`, if one was asked for by then."""
-        for role in sorted(self.swap_requests):
-            request = self.swap_requests[role]
-            if request["at_tick"] is None or request["at_tick"] <= tick:
-                return request
-        return None
+        due = [r for r in self.swap_requests.values() if r["at_tick"] is None or r["at_tick"] <= tick]
+        return min(due, key=lambda r: (r["role"], -1 if r["at_tick"] is None else r["at_tick"], r["nonce"]),
+                   default=None)
 
     def _begin_swap(self, request: dict, tick: int) -> None:
         """Between two ticks: retire the running instance, then hand the role to the new one."""
-        del self.swap_requests[request["role"]]
+        del self.swap_requests[request["nonce"]]
         self.swapping = {**request, "tick": tick, "phase": "retiring", "since": time.monotonic()}
         self.transport.put(self.keys.ctl(f"retire/{request['role']}"), encode_value({"nonce": request["nonce"]}))
         if not self.is_alive(request["role"]):

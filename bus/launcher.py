@@ -41,8 +41,10 @@ class LocalStack:
     """The processes of one run on this machine: router, roles, recorder. Stops them all on exit."""
 
     def __init__(self, scenario: Scenario, run_dir: Path, run_id: str, record: bool, port: int | None = None,
-                 acl: bool = True):
+                 acl: bool = True, impl_overrides: dict[str, str] | None = None):
+        """impl_overrides: {role: impl} run instead of the scenario's implementations."""
         self.scenario, self.run_dir, self.run_id, self.record, self.acl = scenario, run_dir, run_id, record, acl
+        self.impl_overrides = dict(impl_overrides or {})
         self.port = port or free_port()
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
         self.secrets = run_dir / "secrets" / "credentials.txt"
@@ -80,11 +82,13 @@ class LocalStack:
             raise SimulationError("router", None, self.endpoint, "the router did not start listening within 20 s; "
                                   f"see {self.logs / 'router.log'}")
 
-    def start_swap(self, role: str, impl: str | None = None, at_tick: int | None = None) -> subprocess.Popen:
-        """A new instance of `role` that takes over from the running one at a tick boundary."""
+    def start_swap(self, role: str, impl: str | None = None, at_tick: int | None = None,
+                   name: str | None = None) -> subprocess.Popen:
+        """A new instance of `role` that takes over from the running one at a tick boundary (its log:
+        logs/<name>.log, default <role>-swap)."""
         args = ["swap", role, *self.common(), "--connect", self.endpoint, "--credentials", str(self.secrets)]
         args += (["--impl", impl] if impl else []) + (["--at-tick", str(at_tick)] if at_tick is not None else [])
-        return self._spawn(f"{role}-swap", args)
+        return self._spawn(name or f"{role}-swap", args)
 
     def restart_router(self) -> None:
         """Start the router again on the same endpoint with the same credentials (after it died)."""
@@ -94,6 +98,7 @@ class LocalStack:
 
     def start_role(self, role: str, impl: str | None = None) -> subprocess.Popen:
         args = ["node", role, *self.common(), "--connect", self.endpoint, "--credentials", str(self.secrets)]
+        impl = impl or self.impl_overrides.get(role)
         if role == RECORDER:
             args += ["--out", str(self.run_dir)]
         if impl:
@@ -152,9 +157,9 @@ class LocalStack:
 
 
 def run_zenoh(scenario: Scenario, run_dir: Path, run_id: str, record: bool, missing_timeout_s: float = 30.0,
-              on_tick=None, extra_sinks: list | None = None) -> RunResult:
+              on_tick=None, extra_sinks: list | None = None, impl_overrides: dict[str, str] | None = None) -> RunResult:
     """Run `scenario` as separate processes over a local Zenoh router; raises SimulationError on failure."""
-    stack = LocalStack(scenario, run_dir, run_id, record)
+    stack = LocalStack(scenario, run_dir, run_id, record, impl_overrides=impl_overrides)
     started = time.perf_counter()
     try:
         stack.start_router()

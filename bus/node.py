@@ -32,6 +32,21 @@ def check_reads(role: str, reads: tuple[str, ...]) -> None:
                                                    "use the sensor entries the world publishes")
 
 
+def takes_state(role: str, key: str, checkpoint: dict[str, Any], impl: str, state_format: str | None) -> bool:
+    """Whether this implementation restores the checkpoint's state: yes when both name the same
+    `state_format` (or neither does and the implementation is the same); no, starting its own state cold,
+    when it names none and the checkpoint is another implementation's; else a SimulationError."""
+    theirs, their_impl = checkpoint.get("state_format"), checkpoint.get("impl", impl)
+    if theirs == state_format and (theirs is not None or their_impl == impl):
+        return True
+    if state_format is None and their_impl != impl:
+        return False
+    raise SimulationError(role, checkpoint.get("tick"), key,
+                          f"the checkpoint's state is in format {theirs or '(undeclared)'} (written by {their_impl}), "
+                          f"but {impl} reads {state_format or '(undeclared)'}; hand a role only to an implementation "
+                          "that declares the same state_format")
+
+
 def own_checkpoint(replies: list[tuple[str, bytes]], role: str) -> dict[str, Any] | None:
     """The checkpoint of `role` among the replies to a query of P/state/<role> (None: start cold)."""
     for _key, payload in replies:
@@ -183,6 +198,8 @@ class Node:
         except (CodecError, AttributeError):
             self.replica.dropped += 1
             return
+        if self.takeover is not None and not self.announced:
+            return  # a new instance still waiting for its own turn (a role may be swapped again later)
         if self.takeover is None or nonce != self.takeover["nonce"]:
             self.finished = True
             self.transport.withdraw_alive(self.keys.alive(self.role, self.instance))
@@ -203,9 +220,8 @@ class Node:
         self._hello()
 
     def _restore(self, checkpoint: dict[str, Any]) -> None:
-        """Resume the runtime's part always; the participant's own state only for the same implementation
-        (another implementation starts cold, from the blackboard)."""
-        if checkpoint.get("impl", self.impl) == self.impl:
+        """Resume the runtime's part, and the participant's own state when it is in this one's format."""
+        if takes_state(self.role, self.keys.state(self.role), checkpoint, self.impl, self.participant.state_format):
             self.participant.restore(checkpoint["state"])
         rng = dict(checkpoint["rng"])
         rng["ring"] = [int(word) for word in rng["ring"]]
@@ -355,7 +371,8 @@ class Node:
     def _checkpoint(self, done: Done) -> bytes:
         """Everything needed to redo the next tick after a crash, as an envelope (it travels in `done`)."""
         rng = self.ctx.rng.packed_state()
-        checkpoint = {"tick": done.tick, "impl": self.impl, "state": self.participant.state(), "rng": rng,
+        checkpoint = {"tick": done.tick, "impl": self.impl, "state_format": self.participant.state_format,
+                      "state": self.participant.state(), "rng": rng,
                       "seqs": self.seqs, "done": done.encode(),
                       "own": {e: [[s, b] for s, b in sorted(h.items())] for e, h in sorted(self.own.items())}}
         return Envelope(done.tick, self.role, done.tick + 1, checkpoint).encode()

@@ -35,12 +35,16 @@ class Participant:
     None to run only when woken), `reads` ('role/entry' keys it may read) and optionally `wakes_on`
     (keys among `reads` whose change makes it due at the next tick). Lifecycle methods have no-op
     defaults; `step` returns `{entry: value}` and the runtime writes those under the role's own prefix.
+    `state_format` names what `state()` returns (e.g. "counters.counter/1"): a checkpoint of another
+    implementation, in any language, is restored when both declare the same format, refused when they differ;
+    an implementation that declares none starts cold after another one (docs/wire-protocol.md §5).
     """
 
     role: str = ""
     period: int | None = 1
     reads: tuple[str, ...] = ()
     wakes_on: tuple[str, ...] = ()
+    state_format: str | None = None
 
     @classmethod
     def check(cls, scenario: "Scenario", spec: "RoleSpec") -> None:

@@ -13,6 +13,7 @@ import numpy as np
 
 from bus.codec import Envelope, decode_value
 from bus.conductor import DIRECTOR
+from bus.foreign import bridged
 from recorder.errors import RecordingError
 from recorder.playback import IMPL as PLAYBACK_IMPL
 from recorder.reader import RunReader, TickRecord
@@ -240,9 +241,10 @@ def replay(recording: str | Path, live: list[str] | None = None, until: int | No
                       if spec.name in played else spec for spec in scenario.roles)
         resim = replace(scenario, roles=specs, ticks=last + 1, seed=reader.metadata["seed"])
         comparer = _Comparer(reader.ticks(), last)
-        run = run_scenario(resim, sinks=[comparer], run_id=reader.metadata["run_id"], impl_overrides=overrides,
-                           swaps=recorded_swaps(reader, live_roles, last),
-                           injections=recorded_injections(reader, live_roles, last))
+        with bridged():  # a live Rust role steps in-process through its binary's stdio bridge
+            run = run_scenario(resim, sinks=[comparer], run_id=reader.metadata["run_id"], impl_overrides=overrides,
+                               swaps=recorded_swaps(reader, live_roles, last),
+                               injections=recorded_injections(reader, live_roles, last))
         comparer.finish()
     replayed_last = comparer.replayed_last
     recorded_fp = reader.fingerprint_at(last)

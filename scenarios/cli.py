@@ -48,6 +48,7 @@ def cmd_run(args) -> int:
     from bus.launcher import run_zenoh
 
     scenario = _scenario(args)
+    overrides = _impl_overrides(scenario, args.impl, args.transport)
     run_id = args.run_id or default_run_id(scenario)
     run_dir = Path(args.out) / run_id
     record = not args.no_record
@@ -65,10 +66,10 @@ def cmd_run(args) -> int:
             if record:
                 from recorder.writer import RunWriter
                 sinks.append(RunWriter(run_dir / "run.mcap", scenario, run_id, list(scenario.role_names)))
-            result = run_scenario(scenario, sinks=sinks, run_id=run_id, on_tick=on_tick)
+            result = run_scenario(scenario, sinks=sinks, run_id=run_id, on_tick=on_tick, impl_overrides=overrides)
         else:
             result = run_zenoh(scenario, run_dir, run_id, record, missing_timeout_s=args.timeout, on_tick=on_tick,
-                               extra_sinks=viewer)
+                               extra_sinks=viewer, impl_overrides=overrides)
     finally:
         stop_progress()
     report = result.as_dict()
@@ -121,6 +122,30 @@ def cmd_run(args) -> int:
             print(f"  recording    {report['recording']}" + (f"   view: simrob view {run_dir}" if "rrd" in report else ""))
         print(f"  fingerprint  {result.fingerprint}")
     return EXIT_OK
+
+
+def _impl_overrides(scenario, items: list[str], transport: str) -> dict[str, str]:
+    """`--impl ROLE=IMPL` options as {role: impl}, checked: a known role, once, an importable implementation;
+    a Rust one only over Zenoh."""
+    from bus.foreign import is_rust
+    from scenarios.loader import import_impl
+    overrides: dict[str, str] = {}
+    for item in items:
+        role, sep, impl = item.partition("=")
+        field = f"--impl {item}"
+        if not sep or not role or not impl:
+            raise ScenarioError("simrob run", field, "is not ROLE=IMPL", "write e.g. --impl alpha=rust:counter")
+        if role not in scenario.role_names:
+            raise ScenarioError(str(scenario.path), field, f"there is no role {role!r}",
+                                f"use one of: {', '.join(scenario.role_names)}")
+        if role in overrides:
+            raise ScenarioError("simrob run", field, f"role {role!r} is given twice", "give one --impl per role")
+        import_impl(impl, str(scenario.path), field)
+        if is_rust(impl) and transport == "inproc":
+            raise ScenarioError("simrob run", field, f"{impl} runs only as its own process over Zenoh",
+                                "drop --transport inproc, or give the role a Python implementation")
+        overrides[role] = impl
+    return overrides
 
 
 def _add_wall_facts(run_dir: Path, report: dict) -> None:
@@ -183,8 +208,19 @@ def cmd_node(args) -> int:
 
         run_recorder(args.connect, run_id, credentials, open_writer)
         return EXIT_OK
+    rust = _rust_impl(scenario, args.role, args.impl)
+    if rust:
+        from bus.foreign import run_rust_role
+        run_rust_role(scenario, args.role, args.connect, run_id, credentials, rust)
     run_role(scenario, args.role, args.connect, run_id, credentials, impl=args.impl)
     return EXIT_OK
+
+
+def _rust_impl(scenario, role: str, impl: str | None) -> str | None:
+    """The role's 'rust:<name>' implementation (`impl`, else the scenario's), None when it is Python."""
+    from bus.foreign import is_rust
+    chosen = impl or (scenario.role(role).impl if role in scenario.role_names else None)
+    return chosen if is_rust(chosen) else None
 
 
 def _join_run(args) -> tuple["Scenario", str, Path | None, str]:  # noqa: F821
@@ -217,6 +253,10 @@ def cmd_swap(args) -> int:
 
     scenario, endpoint, credentials, run_id = _join_run(args)
     takeover = {"nonce": uuid.uuid4().hex, "at_tick": args.at_tick}
+    rust = _rust_impl(scenario, args.role, args.impl)
+    if rust:
+        from bus.foreign import run_rust_role
+        run_rust_role(scenario, args.role, endpoint, run_id, credentials, rust, takeover=takeover)
     steps = run_role(scenario, args.role, endpoint, run_id, credentials, impl=args.impl, takeover=takeover)
     print(json.dumps({"role": args.role, "impl": args.impl, "steps": steps}))
     return EXIT_OK
@@ -340,6 +380,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--view", action="store_true", help="stream the run to a Rerun viewer as it goes")
     p.add_argument("--no-rrd", action="store_true", help="do not save runs/<run_id>/run.rrd after the run")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    p.add_argument("--impl", action="append", default=[], metavar="ROLE=IMPL",
+                   help="run ROLE with another implementation, module:Class or rust:<name> (repeatable)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("check", help="validate a scenario file")
@@ -355,13 +397,13 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario_options(p, positional=False)
     p.add_argument("--connect", required=True, help="the router's endpoint, e.g. tcp/10.0.0.5:7447")
     p.add_argument("--credentials", help="the run's credentials file (user:password lines) or a password file")
-    p.add_argument("--impl", help="another implementation module:Class for this role")
+    p.add_argument("--impl", help="another implementation module:Class or rust:<name> for this role")
     p.add_argument("--out", default="runs", help="recorder only: the run folder to write run.mcap into")
     p.set_defaults(func=cmd_node)
 
     p = sub.add_parser("swap", help="hot-swap one role of a running run (this process becomes the new one)")
     p.add_argument("role")
-    p.add_argument("--impl", help="another implementation module:Class (default: the scenario's own)")
+    p.add_argument("--impl", help="another implementation module:Class or rust:<name> (default: the scenario's own)")
     p.add_argument("--at-tick", type=int, help="take over just before this tick (default: the next boundary)")
     _add_join_options(p)
     p.set_defaults(func=cmd_swap)

@@ -9,7 +9,7 @@ from types import MappingProxyType
 from typing import Any
 
 from bus.errors import ScenarioError
-from bus.foreign import RustRole, is_rust
+from bus.foreign import is_rust, rust_role_class
 from bus.keys import valid_name
 from bus.participant import Participant
 from scenarios.model import Event, RoleSpec, Scenario
@@ -52,7 +52,7 @@ def list_scenarios() -> list[str]:
 def import_impl(impl: str, file: str, field: str) -> type[Participant]:
     """'module:Class' -> the Participant subclass, or a ScenarioError naming the field ('rust:<name>': RustRole)."""
     if is_rust(impl):
-        return RustRole
+        return rust_role_class(impl, file, field)
     module_name, sep, class_name = impl.partition(":")
     if not sep or not module_name or not class_name:
         raise ScenarioError(file, field, f"{impl!r} is not of the form 'module:Class'",

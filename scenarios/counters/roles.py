@@ -31,6 +31,7 @@ class Counter(Participant):
     """
 
     period = 1
+    state_format = "counters.counter/1"  # {"count": int}; also rust:counter's
 
     @classmethod
     def check(cls, scenario, spec) -> None:
@@ -61,6 +62,7 @@ class Watcher(Participant):
     """
 
     period = None
+    state_format = "counters.watcher/1"  # {"woken": int}; also rust:watcher's
 
     @classmethod
     def check(cls, scenario, spec) -> None:

@@ -68,6 +68,10 @@ impl Participant for Counter {
         Ok(BTreeMap::from([("count".to_string(), count)]))
     }
 
+    fn state_format(&self) -> Option<&str> {
+        Some("counters.counter/1")
+    }
+
     fn state(&self) -> Value {
         Value::map([("count", Value::Int(self.count))])
     }
@@ -123,6 +127,10 @@ impl Participant for Watcher {
         let seen = Value::map([("woken", Value::Int(self.woken)), ("changed", Value::Array(changed)),
                                ("noise", Value::Float(rng.normal(0.0, 1.0)))]);
         Ok(BTreeMap::from([("seen".to_string(), seen)]))
+    }
+
+    fn state_format(&self) -> Option<&str> {
+        Some("counters.watcher/1")
     }
 
     fn state(&self) -> Value {

@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use simrob_bus::counters;
-use simrob_bus::node::{Node, NodeError, RunKeys};
+use simrob_bus::node::{Node, NodeError, RunKeys, Takeover, TAKEOVER_TIMEOUT};
 use simrob_bus::participant::Context;
 use simrob_bus::scenario::{self, ScenarioError};
 use zenoh::Wait;
@@ -16,7 +16,8 @@ const EXIT_FAILED: u8 = 1;
 const EXIT_BAD_INPUT: u8 = 2;
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(10);
 const USAGE: &str = "usage: simrob-node-rs ROLE --scenario NAME_OR_TOML --connect ENDPOINT [--seed N] [--ticks N] \
-                     [--run-id ID] [--credentials FILE] [--impl rust:NAME]";
+                     [--run-id ID] [--credentials FILE] [--impl rust:NAME] [--takeover NONCE [--at-tick N]]\n       \
+                     simrob-node-rs ROLE --scenario NAME_OR_TOML --stdio [--seed N] [--impl rust:NAME]";
 
 enum Failure {
     BadInput(String),
@@ -39,6 +40,9 @@ struct Args {
     run_id: Option<String>,
     credentials: Option<PathBuf>,
     implementation: Option<String>,
+    takeover: Option<String>,
+    at_tick: Option<u64>,
+    stdio: bool,
 }
 
 fn parse_args() -> Result<Args, Failure> {
@@ -55,14 +59,20 @@ fn parse_args() -> Result<Args, Failure> {
             "--run-id" => args.run_id = Some(value("--run-id")?),
             "--credentials" => args.credentials = Some(PathBuf::from(value("--credentials")?)),
             "--impl" => args.implementation = Some(value("--impl")?),
+            "--takeover" => args.takeover = Some(value("--takeover")?),
+            "--at-tick" => args.at_tick = Some(value("--at-tick")?.parse().map_err(|_| bad("--at-tick must be a tick >= 0".into()))?),
+            "--stdio" => args.stdio = true,
             "-h" | "--help" => return Err(Failure::BadInput(USAGE.into())),
             other if other.starts_with('-') => return Err(bad(format!("unknown option {other}"))),
             other if args.role.is_empty() => args.role = other.into(),
             other => return Err(bad(format!("unexpected argument {other}"))),
         }
     }
-    if args.role.is_empty() || args.scenario.is_empty() || args.connect.is_empty() {
-        return Err(bad("ROLE, --scenario and --connect are required".into()));
+    if args.role.is_empty() || args.scenario.is_empty() || (args.connect.is_empty() && !args.stdio) {
+        return Err(bad("ROLE, --scenario and --connect (or --stdio) are required".into()));
+    }
+    if args.at_tick.is_some() && args.takeover.is_none() {
+        return Err(bad("--at-tick goes with --takeover NONCE".into()));
     }
     Ok(args)
 }
@@ -140,26 +150,47 @@ fn run(args: Args) -> Result<u64, Failure> {
     let participant = counters::make(name, spec.period).ok_or_else(|| Failure::BadInput(format!(
         "{file}: roles.{}.impl: no Rust implementation {name:?} (fix: use one of: {})", args.role,
         counters::NAMES.iter().map(|n| format!("rust:{n}")).collect::<Vec<_>>().join(", "))))?;
+    let ctx = Context { role: args.role.clone(), params: spec.params.clone(), dt_s: scenario.dt_s, run_seed: seed };
+    if args.stdio {
+        let mut participant = participant;
+        participant.setup(&ctx).map_err(|e| Failure::BadInput(format!("{file}: roles.{}: {e}", args.role)))?;
+        simrob_bus::bridge::serve(participant, &args.role, &mut std::io::stdin().lock(), &mut std::io::stdout().lock())
+            .map_err(|e| Failure::Run(format!("role {:?} over stdio: {e}", args.role)))?;
+        return Ok(0);
+    }
     let password = args.credentials.as_deref().map(|c| own_password(c, &args.role)).transpose()?;
     let run_id = args.run_id.clone().unwrap_or_else(|| format!("{}-s{seed}", scenario.name));
     let session = connect(&args.connect, &args.role, password.as_deref())?;
-    let ctx = Context { role: args.role.clone(), params: spec.params.clone(), dt_s: scenario.dt_s, run_seed: seed };
     let keys = RunKeys::new(&run_id);
     let role = &args.role;
+    let keys_prefix_swap = keys.ctl(&format!("swap/{role}"));
+    let takeover = args.takeover.clone().map(|nonce| Takeover { nonce, at_tick: args.at_tick });
     let failed = |e: NodeError, alive: &str| match e {
         NodeError::Refused(holder) => Failure::Run(format!(
             "role {role:?} on key {alive:?}: another instance ({}) already serves this role in the run at {}; this \
              one did not start. To replace a role, use `simrob swap {role}`", &holder[..holder.len().min(8)], args.connect)),
         NodeError::Step { tick, problem } => Failure::Run(format!("role {role:?} at tick {tick}: {problem}")),
         NodeError::Zenoh(problem) => Failure::Run(format!("role {role:?}: Zenoh at {}: {problem}", args.connect)),
+        NodeError::NoTakeover => Failure::Run(format!(
+            "role {role:?} on key {:?}: no conductor handed the role over within {} s; is the run still going at {}?",
+            keys_prefix_swap, TAKEOVER_TIMEOUT.as_secs(), args.connect)),
     };
     let alive = keys.alive_of_role(role);
-    let mut node = Node::new(participant, &ctx, &implementation, keys, session).map_err(|e| failed(e, &alive))?;
+    let swapping = takeover.is_some();
+    let mut node = Node::new(participant, &ctx, &implementation, keys, session, takeover).map_err(|e| failed(e, &alive))?;
     node.start().map_err(|e| failed(e, &alive))?;
+    if swapping {
+        let at = args.at_tick.map_or("the next tick boundary".to_string(), |t| format!("tick {t}"));
+        eprintln!("{role}: asked to take over at {at}; waiting for the conductor");
+    }
     let outcome = node.run();
     let steps = node.steps;
     node.close();
     outcome.map_err(|e| failed(e, &alive))?;
+    eprintln!("{role}: {implementation} stepped {steps} ticks");
+    if swapping {
+        println!("{{\"role\": \"{role}\", \"impl\": \"{implementation}\", \"steps\": {steps}}}");
+    }
     Ok(steps)
 }
 

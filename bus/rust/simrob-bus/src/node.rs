@@ -20,6 +20,14 @@ pub const FETCH_AFTER: Duration = Duration::from_millis(50);
 pub const REFUSED_RETRY: Duration = Duration::from_secs(1);
 pub const DUPLICATE_GIVE_UP: Duration = Duration::from_secs(10);
 pub const QUERY_TIMEOUT: Duration = Duration::from_secs(2);
+pub const TAKEOVER_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// A swap request this instance makes to replace the running instance of its role (docs/wire-protocol.md §7).
+#[derive(Clone, Debug)]
+pub struct Takeover {
+    pub nonce: String,
+    pub at_tick: Option<u64>,
+}
 
 /// The key expressions of one run, `P = simrob/<run_id>` (bus/keys.py).
 #[derive(Clone)]
@@ -117,6 +125,7 @@ pub enum Event {
     Grant(Vec<u8>),
     RollCall,
     Retire(Vec<u8>),
+    Takeover(Vec<u8>),
     Welcome(Vec<u8>),
     Query(Query),
     Checkpoint(Vec<(String, Vec<u8>)>),
@@ -130,6 +139,8 @@ pub enum NodeError {
     Refused(String),
     /// The role's own code failed at a tick.
     Step { tick: u64, problem: String },
+    /// A swap's new instance was not handed the role in time.
+    NoTakeover,
     Zenoh(String),
 }
 
@@ -159,6 +170,8 @@ pub struct Node {
     refused_since: Option<Instant>,
     next_hello: Option<Instant>,
     fetch_at: Option<Instant>,
+    takeover: Option<Takeover>,
+    takeover_deadline: Option<Instant>,
     pub finished: bool,
     pub steps: u64,
 }
@@ -176,8 +189,9 @@ fn zerr(e: impl std::fmt::Display) -> NodeError {
 
 impl Node {
     /// Set the participant up and subscribe; `start` then looks for a checkpoint and says hello.
+    /// `takeover`: this instance is a swap's new one; it stays silent until the conductor hands it the role.
     pub fn new(mut participant: Box<dyn Participant>, ctx: &Context, implementation: &str, keys: RunKeys,
-               session: zenoh::Session) -> Result<Node, NodeError> {
+               session: zenoh::Session, takeover: Option<Takeover>) -> Result<Node, NodeError> {
         participant.setup(ctx).map_err(|problem| NodeError::Step { tick: 0, problem })?;
         let reads = participant.reads();
         for key in &reads {
@@ -192,8 +206,8 @@ impl Node {
             rng: R250::stream_for(ctx.run_seed, &ctx.role), declared: reads.iter().cloned().collect(), reads,
             replica: Replica::default(), seqs: BTreeMap::new(), own: BTreeMap::new(), pending: None, last_done: None,
             publishers: BTreeMap::new(), token: None, keep: Vec::new(), instance: instance_id(), announced: false,
-            welcomed: false, refused: None, refused_since: None, next_hello: None, fetch_at: None, finished: false,
-            steps: 0,
+            welcomed: false, refused: None, refused_since: None, next_hello: None, fetch_at: None, takeover,
+            takeover_deadline: None, finished: false, steps: 0,
         })
     }
 
@@ -248,8 +262,28 @@ impl Node {
         self.subscribe(self.keys.ctl("roll_call"), |_, _| Event::RollCall)?;
         self.subscribe(self.keys.ctl(&format!("retire/{}", self.role)), |_, p| Event::Retire(p))?;
         self.subscribe(self.keys.ctl(&format!("welcome/{}", self.role)), |_, p| Event::Welcome(p))?;
-        self.query(self.keys.state(&self.role), Event::Checkpoint);
+        if self.takeover.is_some() {
+            self.subscribe(self.keys.ctl(&format!("takeover/{}", self.role)), |_, p| Event::Takeover(p))?;
+            self.takeover_deadline = Some(Instant::now() + TAKEOVER_TIMEOUT);
+            self.ask_to_swap()?;
+        } else {
+            self.query(self.keys.state(&self.role), Event::Checkpoint);
+        }
         Ok(())
+    }
+
+    /// `P/ctl/swap/<role>` {"at_tick", "impl", "nonce"}: asks the conductor to hand this instance the role.
+    fn ask_to_swap(&mut self) -> Result<(), NodeError> {
+        let Some(takeover) = self.takeover.clone() else { return Ok(()) };
+        let request = Value::map([("impl", Value::str(self.implementation.clone())),
+                                  ("nonce", Value::str(takeover.nonce)),
+                                  ("at_tick", takeover.at_tick.map_or(Value::Nil, |t| Value::Int(t as i128)))]);
+        let payload = simrob_wire::codec::encode_value(&request).map_err(|e| NodeError::Zenoh(e.0))?;
+        self.put(self.keys.ctl(&format!("swap/{}", self.role)), payload)
+    }
+
+    fn nonce_of(payload: &[u8]) -> Option<String> {
+        decode_value(payload).ok()?.get("nonce")?.as_str().map(String::from)
     }
 
     /// Handle events until the final grant (or a retire); an error when refused for too long or a step fails.
@@ -267,6 +301,9 @@ impl Node {
 
     fn timers(&mut self) -> Result<(), NodeError> {
         let now = Instant::now();
+        if !self.announced && self.takeover_deadline.is_some_and(|t| now > t) {
+            return Err(NodeError::NoTakeover);
+        }
         if let (Some(holder), Some(since)) = (&self.refused, self.refused_since) {
             if !self.welcomed && now - since > DUPLICATE_GIVE_UP {
                 return Err(NodeError::Refused(holder.clone()));
@@ -300,14 +337,25 @@ impl Node {
             }
             Event::Grant(payload) => self.on_grant(&payload)?,
             Event::RollCall => self.announce()?,
-            Event::Retire(payload) => match decode_value(&payload) {
-                Ok(Value::Map(_)) => {
-                    self.finished = true;
-                    if let Some(token) = self.token.take() {
-                        token.undeclare().wait().map_err(zerr)?;
+            Event::Retire(payload) => match Node::nonce_of(&payload) {
+                Some(nonce) => {
+                    let waiting = self.takeover.is_some() && !self.announced; // its own turn is still to come
+                    if !waiting && self.takeover.as_ref().is_none_or(|t| t.nonce != nonce) {
+                        self.finished = true;
+                        if let Some(token) = self.token.take() {
+                            token.undeclare().wait().map_err(zerr)?;
+                        }
                     }
                 }
-                _ => self.replica.dropped += 1,
+                None => self.replica.dropped += 1,
+            },
+            Event::Takeover(payload) => match Node::nonce_of(&payload) {
+                Some(nonce) => {
+                    if self.takeover.as_ref().is_some_and(|t| t.nonce == nonce) && !self.announced {
+                        self.query(self.keys.state(&self.role), Event::Checkpoint);
+                    }
+                }
+                None => self.replica.dropped += 1,
             },
             Event::Welcome(payload) => self.on_welcome(&payload)?,
             Event::Query(query) => {
@@ -346,8 +394,18 @@ impl Node {
     fn restore(&mut self, checkpoint: &Value) -> Result<(), NodeError> {
         let bad = |what: &str| NodeError::Step { tick: 0, problem: format!("the checkpoint in {} is malformed: {what}",
                                                                              self.keys.state(&self.role)) };
-        let same_impl = checkpoint.get("impl").and_then(Value::as_str).is_none_or(|i| i == self.implementation);
-        if same_impl {
+        let their_impl = checkpoint.get("impl").and_then(Value::as_str).unwrap_or(&self.implementation).to_string();
+        let theirs = checkpoint.get("state_format").and_then(Value::as_str);
+        let ours = self.participant.state_format();
+        let cold = ours.is_none() && their_impl != self.implementation; // declares no format: starts its state cold
+        if !cold && (theirs != ours || (theirs.is_none() && their_impl != self.implementation)) {
+            let tick = checkpoint.get("tick").and_then(Value::as_i64).unwrap_or(0).max(0) as u64;
+            return Err(NodeError::Step { tick, problem: format!(
+                "{}: the checkpoint's state is in format {} (written by {their_impl}), but {} reads {}; hand a role \
+                 only to an implementation that declares the same state_format", self.keys.state(&self.role),
+                theirs.unwrap_or("(undeclared)"), self.implementation, ours.unwrap_or("(undeclared)")) });
+        }
+        if !cold {
             let state = checkpoint.get("state").ok_or_else(|| bad("state"))?;
             self.participant.restore(state).map_err(|e| bad(&e))?;
         }
@@ -382,7 +440,7 @@ impl Node {
     /// Say hello: the first tick wanted (after a restart, the next one) and the wake-on keys.
     fn announce(&mut self) -> Result<(), NodeError> {
         if !self.announced {
-            return Ok(());
+            return self.ask_to_swap(); // a conductor that started after our request: ask again
         }
         if let Some(done) = self.last_done.clone() {
             if !done.checkpoint.is_empty() {
@@ -394,8 +452,11 @@ impl Node {
             Some(done) => done.next,
         };
         let resumed_at = self.last_done.as_ref().map_or(-1, |d| d.tick);
-        let extra = BTreeMap::from([("resumed_at".to_string(), Value::Int(resumed_at as i128)),
-                                    ("instance".to_string(), Value::str(self.instance.clone()))]);
+        let mut extra = BTreeMap::from([("resumed_at".to_string(), Value::Int(resumed_at as i128)),
+                                        ("instance".to_string(), Value::str(self.instance.clone()))]);
+        if let Some(takeover) = &self.takeover {
+            extra.insert("nonce".to_string(), Value::str(takeover.nonce.clone()));
+        }
         let hello = Done { role: self.role.clone(), tick: -1, next: first, wakes_on: self.participant.wakes_on(),
                            implementation: self.implementation.clone(), extra, ..Done::default() };
         self.put(self.keys.done(&self.role), hello.encode())
@@ -538,6 +599,7 @@ impl Node {
         }));
         let checkpoint = Value::map([
             ("tick", Value::Int(done.tick as i128)), ("impl", Value::str(self.implementation.clone())),
+            ("state_format", self.participant.state_format().map_or(Value::Nil, Value::str)),
             ("state", self.participant.state()), ("rng", rng), ("seqs", seqs), ("done", Value::Bin(done.encode())),
             ("own", own),
         ]);

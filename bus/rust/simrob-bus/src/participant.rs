@@ -67,6 +67,11 @@ pub trait Participant {
     fn setup(&mut self, ctx: &Context) -> Result<(), String>;
     /// One tick: read `bb`, draw from `rng`, return `{entry: value}` to publish.
     fn step(&mut self, tick: u64, bb: &Snapshot, rng: &mut R250) -> Result<BTreeMap<String, Value>, String>;
+    /// What `state` returns, e.g. "counters.counter/1": a checkpoint of another implementation (in any
+    /// language) is restored when both name the same format. None: only this implementation's own.
+    fn state_format(&self) -> Option<&str> {
+        None
+    }
     /// A checkpoint of everything `step` depends on besides the R250 stream (a map).
     fn state(&self) -> Value {
         Value::Map(BTreeMap::new())
