@@ -17,7 +17,9 @@ from bus.errors import ScenarioError, SimulationError
 from bus.participant import Context, Participant, Snapshot
 
 RUST_PREFIX = "rust:"
-RUST_IMPLS = ("counter", "watcher")  # the roles bus/rust/simrob-bus implements
+RUST_IMPLS = ("counter", "watcher", "vital")  # the roles bus/rust/simrob-bus implements
+#: The Python implementation whose `check` validates a Rust one's table (the same parameters).
+PYTHON_TWINS = {"vital": "layers.vital:Vital"}
 NODE_BINARY_ENV = "SIMROB_NODE_RS"  # another simrob-node-rs than the one built in bus/rust/target/release
 DEFAULT_BINARY = Path(__file__).resolve().parent / "rust" / "target" / "release" / "simrob-node-rs"
 _BRIDGED = contextvars.ContextVar("rust_bridged", default=False)
@@ -88,6 +90,10 @@ class RustRole(Participant):
     @classmethod
     def check(cls, scenario, spec) -> None:
         check_rust_impl(spec.impl, str(scenario.path), f"roles.{spec.name}.impl")
+        twin = PYTHON_TWINS.get(spec.impl[len(RUST_PREFIX):])
+        if twin:
+            from scenarios.loader import import_impl
+            import_impl(twin, str(scenario.path), f"roles.{spec.name}.impl").check(scenario, spec)
 
     def setup(self, ctx: Context) -> None:
         if not _BRIDGED.get():

@@ -167,6 +167,7 @@ class Vital(Participant):
     role = "vital"
     period = 1
     reads = tuple(KEY_DEFAULTS.values())
+    state_format = "layers.vital/1"  # also rust:vital's (bus/rust/simrob-bus/src/vital)
 
     @classmethod
     def check(cls, scenario, spec) -> None:

@@ -6,7 +6,6 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-use simrob_bus::counters;
 use simrob_bus::node::{Node, NodeError, RunKeys, Takeover, TAKEOVER_TIMEOUT};
 use simrob_bus::participant::Context;
 use simrob_bus::scenario::{self, ScenarioError};
@@ -146,11 +145,12 @@ fn run(args: Args) -> Result<u64, Failure> {
     let implementation = args.implementation.clone().unwrap_or_else(|| spec.implementation.clone());
     let name = implementation.strip_prefix("rust:").ok_or_else(|| Failure::BadInput(format!(
         "{file}: roles.{}.impl: {implementation:?} is not a Rust implementation (fix: write impl = \"rust:<name>\" with \
-         one of: {}, or run the role with `simrob node`)", args.role, counters::NAMES.join(", "))))?;
-    let participant = counters::make(name, spec.period).ok_or_else(|| Failure::BadInput(format!(
+         one of: {}, or run the role with `simrob node`)", args.role, simrob_bus::NAMES.join(", "))))?;
+    let participant = simrob_bus::make(name, spec.period).ok_or_else(|| Failure::BadInput(format!(
         "{file}: roles.{}.impl: no Rust implementation {name:?} (fix: use one of: {})", args.role,
-        counters::NAMES.iter().map(|n| format!("rust:{n}")).collect::<Vec<_>>().join(", "))))?;
-    let ctx = Context { role: args.role.clone(), params: spec.params.clone(), dt_s: scenario.dt_s, run_seed: seed };
+        simrob_bus::NAMES.iter().map(|n| format!("rust:{n}")).collect::<Vec<_>>().join(", "))))?;
+    let ctx = Context { role: args.role.clone(), params: spec.params.clone(), dt_s: scenario.dt_s, run_seed: seed,
+                        file: file.clone(), sections: scenario.sections.clone() };
     if args.stdio {
         let mut participant = participant;
         participant.setup(&ctx).map_err(|e| Failure::BadInput(format!("{file}: roles.{}: {e}", args.role)))?;

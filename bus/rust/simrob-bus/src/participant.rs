@@ -14,12 +14,14 @@ pub struct Entry {
 }
 
 /// What a role gets at setup: its name, its `[roles.<role>]` table (without impl/period), seconds per tick,
-/// the run's seed.
+/// the run's seed, the scenario file and its other top-level tables (`robot`, `sensors`, ...).
 pub struct Context {
     pub role: String,
     pub params: BTreeMap<String, Value>,
     pub dt_s: f64,
     pub run_seed: i128,
+    pub file: String,
+    pub sections: BTreeMap<String, Value>,
 }
 
 /// A read-only view of the blackboard as of the end of the previous tick (Jacobi semantics).

@@ -46,6 +46,8 @@ pub struct Scenario {
     pub dt_s: f64,
     pub ticks: u64,
     pub roles: BTreeMap<String, RoleSpec>,
+    /// The other top-level tables (`robot`, `sensors`, ...), by name.
+    pub sections: BTreeMap<String, Value>,
 }
 
 /// A scenario name (scenarios/<name>/scenario.toml under `root`) or a path to a TOML file.
@@ -103,5 +105,7 @@ pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
     }
     let name = run.get("name").and_then(toml::Value::as_str).map(String::from)
         .unwrap_or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default());
-    Ok(Scenario { path: path.to_path_buf(), name, seed: seed as i128, dt_s, ticks: ticks as u64, roles })
+    let sections = doc.iter().filter(|(k, v)| k.as_str() != "run" && k.as_str() != "roles" && v.is_table())
+        .map(|(k, v)| (k.clone(), to_value(v))).collect();
+    Ok(Scenario { path: path.to_path_buf(), name, seed: seed as i128, dt_s, ticks: ticks as u64, roles, sections })
 }

@@ -3,5 +3,6 @@
 
 pub mod codec;
 pub mod detmath;
+pub mod fsum;
 pub mod messages;
 pub mod r250;
