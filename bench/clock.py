@@ -4,7 +4,9 @@ All three numbers come from the same run on the same machine, so their ratios me
 the machine is loaded: the framework over Zenoh against the bare barrier is the figure of merit.
 `--sweep` adds how the cost grows: ticks/s against 1, 2, 4, 8 and 16 participants, each beside a bare
 barrier of as many answering processes measured just before it; `--participants` the in-process
-ticks/s against idle participants. `--png PATH` draws them (bench.figures).
+ticks/s against idle participants; `--rust` the same run over Zenoh with 7 counters in Python and with
+7 in Rust (simrob-node-rs), whose difference per tick is what a Rust node saves per step.
+`--png PATH` draws them (bench.figures).
 """
 from __future__ import annotations
 
@@ -70,6 +72,25 @@ def framework_zenoh(scenario, folder: Path) -> float:
     rate = _Rate()
     run_zenoh(scenario, folder / f"run{len(scenario.role_names)}", "bench-clock", record=False, on_tick=rate)
     return rate.ticks_per_s
+
+
+def _counter_scenario(folder: Path, ticks: int, impl: str, participants: int = ROLES):
+    """`participants` counters that read nothing, each with `impl` (a Python class or rust:counter)."""
+    from scenarios.loader import load_scenario
+    roles = "".join(f'[roles.c{i}]\nimpl = "{impl}"\n' for i in range(participants))
+    path = folder / f"counters-{impl.replace(':', '-')}.toml"
+    path.write_text(f'[run]\nname = "counters"\nseed = 1\ndt_s = 0.05\nticks = {ticks}\n{roles}')
+    return load_scenario(path)
+
+
+def rust_against_python(folder: Path, ticks: int) -> dict:
+    """Ticks/s over Zenoh of ROLES counters in Python and of as many in Rust, and the wall time per tick
+    (ms) each costs: the same work, the same bytes, only the nodes' language differs."""
+    python = framework_zenoh(_counter_scenario(folder, ticks, "scenarios.counters.roles:Counter"), folder)
+    rust = framework_zenoh(_counter_scenario(folder, ticks, "rust:counter"), folder)
+    return {"python_ticks_per_s": python, "rust_ticks_per_s": rust, "rust_over_python": rust / python,
+            "python_ms_per_tick": 1000 / python, "rust_ms_per_tick": 1000 / rust,
+            "saved_ms_per_tick": 1000 / python - 1000 / rust}
 
 
 def sweep(folder: Path, ticks: int, counts: tuple[int, ...] = SWEEP) -> list[dict]:
@@ -169,6 +190,8 @@ def main(argv: list[str]) -> int:
                         help="in-process runs with these numbers of idle participants (how the cost grows)")
     parser.add_argument("--sweep", action="store_true",
                         help="also ticks/s over Zenoh against 1, 2, 4, 8, 16 participants, each beside a bare barrier")
+    parser.add_argument("--rust", action="store_true",
+                        help="also 7 counters over Zenoh in Python against 7 in Rust (needs `make rust`)")
     parser.add_argument("--bare-client", nargs=2, metavar=("ENDPOINT", "INDEX"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.bare_client:
@@ -182,12 +205,15 @@ def main(argv: list[str]) -> int:
         inproc = framework_inproc(scenario)
         growth = {n: framework_inproc(_idle_scenario(folder, args.ticks, n)) for n in args.participants}
         rows = sweep(folder, args.ticks) if args.sweep else []
+        rust = rust_against_python(folder, args.ticks) if args.rust else None
     report = {"participants": ROLES, "ticks": args.ticks, "bare_barrier_ticks_per_s": bare,
               "zenoh_ticks_per_s": zenoh_rate, "inproc_ticks_per_s": inproc,
               "zenoh_over_bare": zenoh_rate / bare, "inproc_over_bare": inproc / bare,
               "inproc_ticks_per_s_by_participants": {str(n): rate for n, rate in growth.items()}}
     if rows:
         report["sweep"] = rows
+    if rust:
+        report["rust"] = rust
     if args.png is not None:
         from bench.figures import write
         write("clock", report, args.png)
@@ -200,6 +226,11 @@ def main(argv: list[str]) -> int:
         print(f"  framework in-process    {inproc:9.0f} ticks/s   {inproc / bare:.2f}x of bare")
         for n, rate in growth.items():
             print(f"  in-process, {n:>3} participants {rate:9.0f} ticks/s   {rate / inproc:.2f}x of {ROLES}")
+        if rust:
+            print(f"  {ROLES} counters in Python  {rust['python_ticks_per_s']:9.0f} ticks/s   "
+                  f"{rust['python_ms_per_tick']:.2f} ms per tick")
+            print(f"  {ROLES} counters in Rust    {rust['rust_ticks_per_s']:9.0f} ticks/s   "
+                  f"{rust['rust_ms_per_tick']:.2f} ms per tick   {rust['rust_over_python']:.2f}x of Python")
         if rows:
             print("ticks/s against participants (each beside a bare barrier of as many processes)")
             print(f"  {'participants':>12} {'bare barrier':>13} {'framework':>10} {'ratio':>6}")
