@@ -64,3 +64,14 @@ def test_vital_swapped_to_rust_and_back_keeps_the_fingerprint(binary, trinity, r
         swapped = run_scenario(trinity, swaps=[Swap("vital", "rust:vital", 100), Swap("vital", PYTHON, 200)])
     assert [(s["tick"], s["impl"]) for s in swapped.swaps] == [(100, "rust:vital"), (200, PYTHON)]
     assert swapped.fingerprint == recorded[1]
+
+
+def test_a_bad_table_for_rust_vital_is_refused_at_load_time_naming_the_field(tmp_path):
+    """The Python Vital's check validates the Rust one's table: the same parameters, the same errors."""
+    from bus.errors import ScenarioError
+    from tests.conftest import arena_folder
+    path = arena_folder(tmp_path, "trinity")
+    path.write_text(path.read_text().replace('impl = "layers.vital:Vital"',
+                                             'impl = "rust:vital"\ncruise_speed_mps = 5.0'))
+    with pytest.raises(ScenarioError, match=r"roles\.vital\.cruise_speed_mps.*max_speed_mps"):
+        load_scenario(path)
