@@ -41,10 +41,13 @@ class LocalStack:
     """The processes of one run on this machine: router, roles, recorder. Stops them all on exit."""
 
     def __init__(self, scenario: Scenario, run_dir: Path, run_id: str, record: bool, port: int | None = None,
-                 acl: bool = True, tls: Path | None = None):
-        """tls: a certificate folder (`simrob certs`): every link is tls/ with mutual authentication."""
+                 acl: bool = True, tls: Path | None = None,
+                 impl_overrides: dict[str, str] | None = None):
+        """tls: a certificate folder (`simrob certs`): every link is tls/ with mutual authentication.
+        impl_overrides: {role: impl} run instead of the scenario's implementations."""
         self.scenario, self.run_dir, self.run_id, self.record, self.acl = scenario, run_dir, run_id, record, acl
         self.tls = tls.resolve() if tls is not None else None
+        self.impl_overrides = dict(impl_overrides or {})
         self.port = port or free_port()
         self.endpoint = f"{'tls' if tls else 'tcp'}/127.0.0.1:{self.port}"
         self.secrets = run_dir / "secrets" / "credentials.txt"
@@ -91,15 +94,17 @@ class LocalStack:
         from bus.tls import check_certificate
         for user in (ROUTER_USER, CONDUCTOR, *(self.scenario.role_names), *([RECORDER] if self.record else [])):
             check_certificate(self.tls, user)
-            if user in self.scenario.role_names and is_rust(self.scenario.role(user).impl):
+            if user in self.scenario.role_names and is_rust(self.impl_overrides.get(user) or self.scenario.role(user).impl):
                 raise ScenarioError(str(self.scenario.path), f"roles.{user}.impl",
                                     "simrob-node-rs has no TLS links yet", "run this scenario without --tls")
 
-    def start_swap(self, role: str, impl: str | None = None, at_tick: int | None = None) -> subprocess.Popen:
-        """A new instance of `role` that takes over from the running one at a tick boundary."""
+    def start_swap(self, role: str, impl: str | None = None, at_tick: int | None = None,
+                   name: str | None = None) -> subprocess.Popen:
+        """A new instance of `role` that takes over from the running one at a tick boundary (its log:
+        logs/<name>.log, default <role>-swap)."""
         args = ["swap", role, *self.common(), "--connect", self.endpoint, "--credentials", str(self.secrets)]
         args += (["--impl", impl] if impl else []) + (["--at-tick", str(at_tick)] if at_tick is not None else [])
-        return self._spawn(f"{role}-swap", args)
+        return self._spawn(name or f"{role}-swap", args)
 
     def restart_router(self) -> None:
         """Start the router again on the same endpoint with the same credentials (after it died)."""
@@ -109,6 +114,7 @@ class LocalStack:
 
     def start_role(self, role: str, impl: str | None = None) -> subprocess.Popen:
         args = ["node", role, *self.common(), "--connect", self.endpoint, "--credentials", str(self.secrets)]
+        impl = impl or self.impl_overrides.get(role)
         if role == RECORDER:
             args += ["--out", str(self.run_dir)]
         if impl:
@@ -167,10 +173,11 @@ class LocalStack:
 
 
 def run_zenoh(scenario: Scenario, run_dir: Path, run_id: str, record: bool, missing_timeout_s: float = 30.0,
-              on_tick=None, extra_sinks: list | None = None, tls: Path | None = None) -> RunResult:
+              on_tick=None, extra_sinks: list | None = None, tls: Path | None = None,
+              impl_overrides: dict[str, str] | None = None) -> RunResult:
     """Run `scenario` as separate processes over a local Zenoh router; raises SimulationError on failure.
     `tls`: a certificate folder (`simrob certs`) for TLS links with mutual authentication."""
-    stack = LocalStack(scenario, run_dir, run_id, record, tls=tls)
+    stack = LocalStack(scenario, run_dir, run_id, record, tls=tls, impl_overrides=impl_overrides)
     started = time.perf_counter()
     try:
         stack.start_router()

@@ -14,12 +14,14 @@ pub struct Entry {
 }
 
 /// What a role gets at setup: its name, its `[roles.<role>]` table (without impl/period), seconds per tick,
-/// the run's seed.
+/// the run's seed, the scenario file and its other top-level tables (`robot`, `sensors`, ...).
 pub struct Context {
     pub role: String,
     pub params: BTreeMap<String, Value>,
     pub dt_s: f64,
     pub run_seed: i128,
+    pub file: String,
+    pub sections: BTreeMap<String, Value>,
 }
 
 /// A read-only view of the blackboard as of the end of the previous tick (Jacobi semantics).
@@ -67,6 +69,11 @@ pub trait Participant {
     fn setup(&mut self, ctx: &Context) -> Result<(), String>;
     /// One tick: read `bb`, draw from `rng`, return `{entry: value}` to publish.
     fn step(&mut self, tick: u64, bb: &Snapshot, rng: &mut R250) -> Result<BTreeMap<String, Value>, String>;
+    /// What `state` returns, e.g. "counters.counter/1": a checkpoint of another implementation (in any
+    /// language) is restored when both name the same format. None: only this implementation's own.
+    fn state_format(&self) -> Option<&str> {
+        None
+    }
     /// A checkpoint of everything `step` depends on besides the R250 stream (a map).
     fn state(&self) -> Value {
         Value::Map(BTreeMap::new())
