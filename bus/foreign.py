@@ -92,7 +92,7 @@ class RustRole(Participant):
         check_rust_impl(spec.impl, str(scenario.path), f"roles.{spec.name}.impl")
         twin = PYTHON_TWINS.get(spec.impl[len(RUST_PREFIX):])
         if twin:
-            from scenarios.loader import import_impl
+            from bus.scenario import import_impl  # bus.scenario imports this module
             import_impl(twin, str(scenario.path), f"roles.{spec.name}.impl").check(scenario, spec)
 
     def setup(self, ctx: Context) -> None:
