@@ -43,7 +43,7 @@ from bus import detmath
 
 from localizer.estimate import LocalizedRule, RuleTracker, dispersion
 from localizer.motion import Kinematics, move, wrap
-from localizer.sensor_model import SensorModel, sensor_origins
+from localizer.sensor_model import Scratch, SensorModel, sensor_origins
 from maps.polygon_map import FreeGrid
 
 TWO_PI = 2.0 * np.pi
@@ -105,6 +105,7 @@ class ThesisMCL:
         self.tracking = False            # the resampling mode (module docstring)
         layout = model.layout
         self._span2 = (layout.max_m - layout.min_m) ** 2
+        self._scratch = Scratch()        # the similarity's work arrays, kept between updates
 
     # --- initial spread -----------------------------------------------------------------------
     def init_known(self, x_m: float, y_m: float, theta_rad: float, pos_std_m: float, theta_std_rad: float,
@@ -141,13 +142,20 @@ class ThesisMCL:
         usable = np.isfinite(readings_m)
         real = np.where(usable, readings_m, 0.0)
         used = np.broadcast_to(usable, simulated.shape).copy()
+        work, shape = self._scratch, simulated.shape
+        unused = work.get("unused", shape, np.bool_)
         if p.distance_filter:
             relative = p.tracking_filter and self.tracking
             selected = prior > p.filter_above * (prior.max() if relative else 1.0)
-            gap = simulated - real[None, :]
-            margin = p.filter_margin_m + p.filter_margin_frac * simulated
-            excess = (np.abs(gap) if relative else gap) - margin
-            disagree = excess > 0
+            excess, margin = work.get("excess", shape, np.float64), work.get("margin", shape, np.float64)
+            np.subtract(simulated, real[None, :], out=excess)          # the gap SS - SR
+            if relative:
+                np.abs(excess, out=excess)
+            np.multiply(p.filter_margin_frac, simulated, out=margin)
+            np.add(p.filter_margin_m, margin, out=margin)
+            np.subtract(excess, margin, out=excess)
+            disagree = work.get("disagree", shape, np.bool_)
+            np.greater(excess, 0.0, out=disagree)
             disagree &= selected[:, None]
             cap = p.tracking_filter_max_sensors
             if relative and cap < disagree.shape[1]:
@@ -156,12 +164,17 @@ class ThesisMCL:
                 if over.size:
                     rank = np.argsort(np.argsort(-excess[over], axis=1, kind="stable"), axis=1, kind="stable")
                     disagree[over] &= rank < cap
-            used &= ~disagree
-        diff = real[None, :] - simulated
-        np.copyto(diff, 0.0, where=~used)
+            np.logical_not(disagree, out=unused)
+            used &= unused
+        np.logical_not(used, out=unused)
+        diff, span = work.get("diff", shape, np.float64), work.get("span", shape, np.float64)
+        np.subtract(real[None, :], simulated, out=diff)
+        np.copyto(diff, 0.0, where=unused)
         np.multiply(diff, diff, out=diff)
         w = np.sqrt(diff.sum(axis=1))
-        w_max = np.sqrt(np.where(used, self._span2[None, :], 0.0).sum(axis=1))
+        np.copyto(span, self._span2[None, :])
+        np.copyto(span, 0.0, where=unused)
+        w_max = np.sqrt(span.sum(axis=1))
         ok = (w_max > 0) & self.inside.is_free(poses[:, :2])
         sim = np.where(ok, 1.0 - w / np.where(w_max > 0, w_max, 1.0), 0.0)
         return np.clip(sim, 0.0, 1.0), used, simulated
