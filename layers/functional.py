@@ -284,6 +284,8 @@ class Functional(Participant):
             self.mida.clear()
             self.plan_status = None
         if decision.mode != self.mode:
+            if decision.mode.reason == "lost":
+                self.mmaa.forget()                  # placed from a pose now known to be wrong
             if decision.mode.state == REVERSING:
                 self.reverse_tick = tick
             if self.mode.state == REVERSING:

@@ -20,8 +20,10 @@ wide). A near reading takes precedence over a far one: a point is carved only by
 it no farther away than the range the point was seen from (a hit placed on a far sensor's axis, off
 the real face, is cleaned by nearer readings; a near hit is not erased by a far cone's random rays
 that missed it). A live point carved leaves LP; an LD point carved `carve_misses` times (a mover
-that walked away) is dropped, and only LD points that have survived `confirm_readings` readings count. A polygon already in the map that later readings see through
-(`filtered.longer`) `removal_evidence` times more often than they end on it is taken out again.
+that walked away) is dropped, and only LD points that have survived `confirm_readings` readings
+count. A polygon already in the map that later readings see through (`filtered.longer`)
+`removal_evidence` times more often than they end on it is taken out again. When the localization
+is lost, LP and LD are dropped (`forget`): they were placed from a wrong pose.
 
 Removal: a filtered reading longer than the map predicts crosses the mapped walls between the sensor
 and its hit. Each crossing (not within `end_margin_m` of a wall's ends, where door jambs and the
@@ -327,6 +329,12 @@ class ChangeMonitor:
         width = np.clip(t * half_tan[None, :], 0.5 * c.carve_width_m, 0.5 * c.carve_cone_max_m)
         inside = (t > 0) & (t <= reach_m[None, :]) & (lateral <= width) & (t <= seen_from_m[:, None])
         return inside.any(axis=1)
+
+    def forget(self) -> None:
+        """Drop the live and definitive points (not what is already in the map): the pose they were placed
+        from is no longer trusted (the localization was lost, e.g. the robot was carried away)."""
+        self._keep_live(np.zeros(self.live.shape[0], dtype=bool))
+        self._keep_definitive(np.zeros(self.definitive.shape[0], dtype=bool))
 
     def confirmed(self) -> np.ndarray:
         """(m,) bool: the LD points that have survived confirm_readings readings."""

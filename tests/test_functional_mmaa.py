@@ -151,3 +151,18 @@ def test_every_n_readings_points_seen_often_move_to_the_definitive_list():
 def test_clusters_by_nearest_neighbour():
     pts = np.array([[0, 0], [0.04, 0], [0.08, 0], [1, 1], [1.03, 1], [0.12, 0.0]])
     assert cluster(pts, 0.05).tolist() == [0, 0, 0, 1, 1, 0]
+
+
+def test_forget_drops_the_points_not_the_polygons_in_the_map():
+    monitor = ChangeMonitor(MMAAConfig(), [])
+    centre = BOX.mean(axis=0)
+    for k in range(300):
+        a = 2 * math.pi * k / 300
+        feed(monitor, centre + 0.25 * np.array([math.cos(a), math.sin(a)]), a + math.pi / 2, [BOX])
+    assert monitor.commit() and len(monitor.inserted) == 1
+    for _ in range(3):                                                        # something else, not yet committed
+        feed(monitor, centre + [0.25, 0.0], math.pi / 2, [BOX + [0.0, 0.3]])
+    assert monitor.live.shape[0] > 0
+    monitor.forget()
+    assert monitor.live.shape[0] == 0 and monitor.definitive.shape[0] == 0
+    assert [p.id for p in monitor.inserted] == ["mmaa_0"] and not monitor.commit()

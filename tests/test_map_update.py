@@ -27,6 +27,7 @@ loop = false
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)
 def test_a_box_passed_close_enters_the_map_on_its_outline_and_a_walking_person_never_does():
     """North up the corridor 12 cm past the box's west face (x = 1.27) and back: the polygon inserted for
     it lies within OUTLINE_M of its true outline; nothing was ever inserted where the person walked."""

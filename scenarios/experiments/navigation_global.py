@@ -31,6 +31,8 @@ from scenarios.metrics import NavigationTrace, navigation_trace
 #: Where the kidnapped robot is put: room2, facing west, far from every goal path it is on at tick T.
 KIDNAP_POSE = (1.9, 2.1, math.pi)
 KIDNAP_TICK = 2000
+#: The relocalized estimate counts as settled once its real error stays within this.
+SETTLED_M = 0.05
 TICKS = 12000
 
 
@@ -83,7 +85,8 @@ def goals_reached(trace: NavigationTrace, goals: list[tuple[float, float]]) -> l
 
 def kidnap_measures(trace: NavigationTrace, at_tick: int, reached: list[dict]) -> dict:
     """After the teleport at `at_tick`: the tick the robot noticed (back to Wandering, `lost`), the tick it was
-    localized again and the real error then, and the next goal reached (tick, true distance)."""
+    localized again and the real error then, the tick from which the error stayed within SETTLED_M up to
+    the next goal (`settled_tick`), and the next goal reached (tick, true distance)."""
     error = trace.error_m()
     after = np.flatnonzero(trace.tick >= at_tick)
     goal_then = int(trace.goal_index[after[0]]) if after.size else -1
@@ -92,11 +95,17 @@ def kidnap_measures(trace: NavigationTrace, at_tick: int, reached: list[dict]) -
     if noticed is not None:
         relocalized = next((int(i) for i in np.flatnonzero(trace.localized) if i > noticed), None)
     goal = next((g for g in reached if g["tick"] > at_tick), None)
+    settled = None
+    if relocalized is not None and goal is not None:
+        end = int(np.flatnonzero(trace.tick == goal["tick"])[0])
+        above = np.flatnonzero(~(error[relocalized:end + 1] <= SETTLED_M))
+        settled = relocalized + (int(above[-1]) + 1 if above.size else 0)
+        settled = int(trace.tick[settled]) if settled <= end else None
     return {"tick": at_tick, "goal_index": goal_then,
             "noticed_tick": None if noticed is None else int(trace.tick[noticed]),
             "relocalized_tick": None if relocalized is None else int(trace.tick[relocalized]),
             "relocalized_error_m": None if relocalized is None else float(error[relocalized]),
-            "next_goal": goal}
+            "settled_tick": settled, "next_goal": goal}
 
 
 def run_job(job: dict) -> dict:
@@ -134,7 +143,7 @@ def report(results: list[dict]) -> list[str]:
             goal = k["next_goal"]
             lines.append(f"  kidnap at tick {k['tick']} (pursuing goal {k['goal_index'] + 1}): noticed at "
                          f"{k['noticed_tick']}, relocalized at {k['relocalized_tick']} (error "
-                         f"{_cm(k['relocalized_error_m'])} cm), next goal "
+                         f"{_cm(k['relocalized_error_m'])} cm; within {_cm(SETTLED_M)} cm from {k['settled_tick']}), next goal "
                          + ("never reached" if goal is None else
                             f"{goal['goal_index'] + 1} reached at {goal['tick']} ({_cm(goal['true_distance_m'])} cm)"))
     lines.append("(the thesis starts its navigation runs localized and reports no relocalization, Tab. 7.8)")
