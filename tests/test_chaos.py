@@ -92,3 +92,23 @@ def test_a_restart_is_a_fault_event_and_every_other_message_keeps_its_bytes(tmp_
     expected = mcap_messages(tmp_path / "inproc" / "run.mcap")
     assert [m[0] for m in restarted].count("events/fault") == 2 and len(expected) > 1000
     assert [m for m in restarted if m[0] != "events/fault"] == expected
+
+
+CONTROL_ROLES = ["localizer", "vital", "functional", "deliberative"]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(1200)
+def test_the_five_role_default_survives_a_kill_of_each_control_role_with_its_fingerprint():
+    """`simrob chaos trinity`: each control role SIGKILLed at a random tick and restarted; the run ends with
+    the unbroken run's fingerprint, every tick recorded, the kill and the return in the recording."""
+    result = run_cli("chaos", "trinity", "--ticks", "200", "--only", *(f"kill {r}" for r in CONTROL_ROLES),
+                     "--json", timeout=1100)
+    rows = {row["fault"]: row for row in json.loads(result.stdout.strip().splitlines()[-1])}
+    assert set(rows) == {f"kill {r}" for r in CONTROL_ROLES}
+    for role in CONTROL_ROLES:
+        row = rows[f"kill {role}"]
+        assert row["injected"] and row["pid_after"] != row["pid_before"], row
+        assert row["survived"] and row["fingerprint_equal"] and row["ticks_lost"] == 0 and row["problems"] == [], row
+        assert {f"{role} vanished", f"{role} back"} <= set(row["events"]), row
+    assert result.returncode == 0
