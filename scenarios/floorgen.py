@@ -163,7 +163,9 @@ class _Room:
 
 def _layout(rng: Any, w: float, h: float, robot: Robot, clearance: float):
     L, r = robot.length_m, robot.turn_radius_m
-    cw = round(max(0.9, 2 * r + robot.width_m + 2 * clearance) * (1.0 + 0.3 * float(rng.uniform())), 2)
+    # an Ackermann robot on a floor 5 m deep or more gets a corridor it can turn round in (a keyhole sweeps 2 r)
+    turn = 4 * r + robot.length_m if robot.kind == "ackermann" and h >= 5.0 else 2 * r
+    cw = round(max(0.9, turn + robot.width_m + 2 * clearance) * (1.0 + 0.3 * float(rng.uniform())), 2)
     cw = min(cw, h - 2.0)
     yc0 = round((h - cw) / 2 + (float(rng.uniform()) - 0.5) * 0.3 * (h - cw - 2.0), 2)
     yc1 = round(yc0 + cw, 2)
