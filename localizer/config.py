@@ -179,9 +179,12 @@ JITTER_PER_RESOLUTION = 1.0 / 4.0
 JITTER_MAX_M = 0.005
 #: the calibrated dispersion limit is at least this many jitters (the jitter alone spreads a cloud so far)
 DISPERSION_PER_JITTER = 5.0
+#: ... and at most 4 cm: with 3-5 m sonars (L 17-25 cm) a cloud as wide as L / 2 was declared localized 13-27 cm
+#: off on generated floors, where the goal is never more than 10 cm
+DISPERSION_MAX_M = 0.04
 #: travel before the first 'localized' under the calibrated rule, in resolutions (a still robot's
 #: readings cannot tell aliased places apart), at least LOCALIZED_TRAVEL_MIN_M
-LOCALIZED_TRAVEL_RESOLUTIONS = 10.0
+LOCALIZED_TRAVEL_RESOLUTIONS = 20.0
 LOCALIZED_TRAVEL_MIN_M = 0.5
 #: AMCL under the calibrated rule: the log-likelihood of S > 4 readings is scaled by 4 / S (a 24-beam laser
 #: ring otherwise collapses a uniform cloud onto one particle in the first cycle; 8 still did, 2 was slow)
@@ -215,8 +218,8 @@ def calibrated_rule(calibration: Any) -> dict[str, float]:
     within one resolution of the best; the dispersion limit a third of the resolution."""
     c = calibration
     return {"localized_probability": c.mean - PROBABILITY_STDS * c.std, "relocalize_below": c.q01, "group_similarity": c.mean,
-            "group_radius_m": GROUP_RADIUS_PER_RESOLUTION * c.resolution_m, "localized_dispersion_m": max(DISPERSION_PER_RESOLUTION * c.resolution_m,
-                                          DISPERSION_PER_JITTER * calibrated_jitter(c))}
+            "group_radius_m": GROUP_RADIUS_PER_RESOLUTION * c.resolution_m, "localized_dispersion_m": min(DISPERSION_MAX_M, max(DISPERSION_PER_RESOLUTION * c.resolution_m,
+                                                                   DISPERSION_PER_JITTER * calibrated_jitter(c)))}
 
 
 def table_bytes(bounds_m: tuple, cell_m: float, n_theta: int) -> int:

@@ -50,8 +50,8 @@ def test_both_filters_size_their_cloud_from_the_floor(cls, small_floor):
     area = free.free_index.size * free.cell_m ** 2
     assert 3.0 < area < 9.0
     assert role.config.particles == particles_for(area) == role.filter.particles.shape[0]
-    # the calibrated rule waits for travel (the sensors' resolution times 10, at least 0.5 m); a known start does not
-    assert role.filter.tracker.min_travel_m == pytest.approx(max(0.5, 10 * role.calibration.resolution_m))
+    # the calibrated rule waits for travel (the sensors' resolution times 20, at least 0.5 m); a known start does not
+    assert role.filter.tracker.min_travel_m == pytest.approx(max(0.5, 20 * role.calibration.resolution_m))
     assert _role(cls, load_scenario(small_floor), init="known").filter.tracker.min_travel_m == 0.0
 
 
