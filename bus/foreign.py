@@ -51,13 +51,14 @@ def rust_node_command(role: str, *args: str) -> list[str]:
 
 
 def run_rust_role(scenario, role: str, endpoint: str, run_id: str, credentials: Path | None, impl: str,
-                  takeover: dict | None = None) -> None:
+                  takeover: dict | None = None, tls: Path | None = None) -> None:
     """Become simrob-node-rs for `role` (exec: its exit code and messages are this command's); `takeover`
-    {"nonce", "at_tick"} makes it a swap's new instance."""
+    {"nonce", "at_tick"} makes it a swap's new instance; `tls`: the run's certificate folder (bus.tls)."""
     check_rust_impl(impl, str(scenario.path), f"roles.{role}.impl")
     args = ["--scenario", str(scenario.path), "--seed", str(scenario.seed), "--ticks", str(scenario.ticks),
             "--run-id", run_id, "--connect", endpoint, "--impl", impl]
     args += ["--credentials", str(credentials)] if credentials else []
+    args += ["--tls", str(tls)] if tls else []
     if takeover is not None:
         args += ["--takeover", takeover["nonce"]]
         args += [] if takeover.get("at_tick") is None else ["--at-tick", str(takeover["at_tick"])]

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from bus.acl import OPERATOR, ROUTER_USER, Credentials
 from bus.conductor import RECORDER
-from bus.errors import ScenarioError, SimulationError
+from bus.errors import SimulationError
 from bus.foreign import is_rust, rust_node_command
 from bus.inproc import RunResult
 from bus.process import free_port, run_conductor, wait_for_port
@@ -94,9 +94,6 @@ class LocalStack:
         from bus.tls import check_certificate
         for user in (ROUTER_USER, CONDUCTOR, *(self.scenario.role_names), *([RECORDER] if self.record else [])):
             check_certificate(self.tls, user)
-            if user in self.scenario.role_names and is_rust(self.impl_overrides.get(user) or self.scenario.role(user).impl):
-                raise ScenarioError(str(self.scenario.path), f"roles.{user}.impl",
-                                    "simrob-node-rs has no TLS links yet", "run this scenario without --tls")
 
     def start_swap(self, role: str, impl: str | None = None, at_tick: int | None = None,
                    name: str | None = None) -> subprocess.Popen:

@@ -215,8 +215,7 @@ def cmd_node(args) -> int:
     rust = _rust_impl(scenario, args.role, args.impl)
     if rust:
         from bus.foreign import run_rust_role
-        _refuse_tls_for_rust("node", args, rust)
-        run_rust_role(scenario, args.role, args.connect, run_id, credentials, rust)
+        run_rust_role(scenario, args.role, args.connect, run_id, credentials, rust, tls=_tls_dir(args))
     run_role(scenario, args.role, args.connect, run_id, credentials, impl=args.impl, tls=_tls_dir(args))
     return EXIT_OK
 
@@ -240,14 +239,6 @@ def _rust_impl(scenario, role: str, impl: str | None) -> str | None:
     from bus.foreign import is_rust
     chosen = impl or (scenario.role(role).impl if role in scenario.role_names else None)
     return chosen if is_rust(chosen) else None
-
-
-def _refuse_tls_for_rust(command: str, args, rust: str) -> None:
-    """simrob-node-rs speaks plain tcp/ links only: a TLS run cannot take a Rust role."""
-    if _tls_dir(args) is not None:
-        raise ScenarioError(f"simrob {command} {args.role}", "--tls",
-                            f"{rust} runs in simrob-node-rs, which has no TLS links yet",
-                            "run this role in Python, or the run without --tls")
 
 
 def _join_run(args) -> tuple["Scenario", str, Path | None, str]:  # noqa: F821
@@ -283,8 +274,8 @@ def cmd_swap(args) -> int:
     rust = _rust_impl(scenario, args.role, args.impl)
     if rust:
         from bus.foreign import run_rust_role
-        _refuse_tls_for_rust("swap", args, rust)
-        run_rust_role(scenario, args.role, endpoint, run_id, credentials, rust, takeover=takeover)
+        run_rust_role(scenario, args.role, endpoint, run_id, credentials, rust, takeover=takeover,
+                      tls=_tls_dir(args))
     steps = run_role(scenario, args.role, endpoint, run_id, credentials, impl=args.impl, takeover=takeover,
                      tls=_tls_dir(args))
     print(json.dumps({"role": args.role, "impl": args.impl, "steps": steps}))

@@ -9,8 +9,10 @@ password still decides who writes what.
 from __future__ import annotations
 
 import datetime
+import os
 import shutil
 import stat
+import subprocess
 import time
 from pathlib import Path
 
@@ -18,15 +20,18 @@ import pytest
 
 from bus.acl import Credentials, client_config
 from bus.errors import ScenarioError
+from bus.foreign import rust_binary
 from bus.keys import RunKeys
 from bus.launcher import LocalStack
 from bus.process import connect
 from bus.tls import CA_FILE, Validity, cert_path, check_certificate, key_path, link_config, make_certificates
 from bus.zenoh_transport import ZenohTransport
 from scenarios.loader import load_scenario
-from tests.conftest import last_json, run_cli, run_in_process
+from tests.conftest import REPO, last_json, run_cli, run_in_process
+from tests.rust_binary import require_rust_binary
 
 SCENARIO, SEED, TICKS = "counters", 4, 200
+RUST_TICKS = 60
 USERS = ["alpha", "beta", "gamma", "delta", "director", "conductor", "recorder", "operator", "router"]
 WAIT_S = 60.0
 
@@ -201,3 +206,55 @@ def test_a_valid_certificate_with_another_roles_password_cannot_write(tls_router
     finally:
         for session in sessions:
             session.close()
+
+
+@pytest.mark.rust
+def test_a_tls_run_with_alpha_in_rust_has_the_plain_all_python_fingerprint(certs, tmp_path):
+    require_rust_binary()
+    fingerprint, _ = run_in_process(tmp_path / "inproc", SCENARIO, SEED, RUST_TICKS)
+    out = tmp_path / "tls"
+    result = run_cli("run", SCENARIO, "--seed", str(SEED), "--ticks", str(RUST_TICKS), "--tls", str(certs), "--json",
+                     "--no-record", "--out", str(out), "--impl", "alpha=rust:counter")
+    assert result.returncode == 0, result.stderr[-3000:]
+    report = last_json(result.stdout)
+    assert report["fingerprint"] == fingerprint and report["forged"] == 0
+    logs = out / f"{SCENARIO}-s{SEED}" / "logs"
+    assert f"alpha: rust:counter stepped {RUST_TICKS} ticks" in (logs / "alpha.log").read_text()
+    assert "listening on tls/127.0.0.1:" in (logs / "router.log").read_text()
+
+
+def _rust_node(folder: Path, endpoint: str = "tls/127.0.0.1:9", via_cli: bool = False):
+    """alpha in Rust with the certificates of `folder`, towards `endpoint` (nothing listens on port 9: a
+    connection attempt would retry for 10 s and exit 1, not 2)."""
+    args = ["--scenario", SCENARIO, "--connect", endpoint, "--tls", str(folder), "--impl", "rust:counter"]
+    if via_cli:
+        return run_cli("node", "alpha", *args)
+    return subprocess.run([str(rust_binary()), "alpha", *args], capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "SIMROB_ROOT": str(REPO)})
+
+
+@pytest.mark.rust
+@pytest.mark.parametrize("via_cli", [False, True], ids=["simrob-node-rs", "simrob-node"])
+def test_a_rust_node_with_another_users_certificate_is_refused_before_connecting(tmp_path, via_cli):
+    require_rust_binary()
+    folder = tmp_path / "certs"
+    make_certificates(["alpha", "beta"], folder)
+    started = time.monotonic()
+    good = _rust_node(folder, endpoint="tcp/127.0.0.1:9", via_cli=via_cli)
+    assert good.returncode == 2 and "--connect: tcp/127.0.0.1:9: with --tls every endpoint must be tls/HOST:PORT" \
+        in good.stderr, good.stderr
+    shutil.copy(cert_path(folder, "beta"), cert_path(folder, "alpha"))
+    shutil.copy(key_path(folder, "beta"), key_path(folder, "alpha"))
+    another = _rust_node(folder, via_cli=via_cli)
+    assert another.returncode == 2, another.stderr
+    assert f"{folder / 'alpha.pem'}: user alpha: the certificate is for beta, not for alpha" in another.stderr
+    cert_path(folder, "alpha").unlink()
+    missing = _rust_node(folder, via_cli=via_cli)
+    assert missing.returncode == 2
+    assert f"{folder / 'alpha.pem'}: user alpha: the certificate cannot be read" in missing.stderr
+    make_certificates(["alpha"], tmp_path / "other")
+    shutil.copy(cert_path(tmp_path / "other", "alpha"), cert_path(folder, "alpha"))
+    stranger = _rust_node(folder, via_cli=via_cli)
+    assert stranger.returncode == 2 and "not signed by the run's CA" in stranger.stderr, stranger.stderr
+    assert time.monotonic() - started < 60 * 4
+

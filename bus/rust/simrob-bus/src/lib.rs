@@ -6,6 +6,7 @@ pub mod counters;
 pub mod node;
 pub mod participant;
 pub mod scenario;
+pub mod tls;
 pub mod vital;
 
 /// The Rust implementations a scenario may name as `impl = "rust:<name>"`.

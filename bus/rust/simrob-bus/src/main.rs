@@ -15,7 +15,7 @@ const EXIT_FAILED: u8 = 1;
 const EXIT_BAD_INPUT: u8 = 2;
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(10);
 const USAGE: &str = "usage: simrob-node-rs ROLE --scenario NAME_OR_TOML --connect ENDPOINT [--seed N] [--ticks N] \
-                     [--run-id ID] [--credentials FILE] [--impl rust:NAME] [--takeover NONCE [--at-tick N]]\n       \
+                     [--run-id ID] [--credentials FILE] [--tls DIR] [--impl rust:NAME] [--takeover NONCE [--at-tick N]]\n       \
                      simrob-node-rs ROLE --scenario NAME_OR_TOML --stdio [--seed N] [--impl rust:NAME]";
 
 enum Failure {
@@ -38,6 +38,7 @@ struct Args {
     ticks: Option<u64>,
     run_id: Option<String>,
     credentials: Option<PathBuf>,
+    tls: Option<PathBuf>,
     implementation: Option<String>,
     takeover: Option<String>,
     at_tick: Option<u64>,
@@ -57,6 +58,7 @@ fn parse_args() -> Result<Args, Failure> {
             "--ticks" => args.ticks = Some(value("--ticks")?.parse().map_err(|_| bad("--ticks must be an integer".into()))?),
             "--run-id" => args.run_id = Some(value("--run-id")?),
             "--credentials" => args.credentials = Some(PathBuf::from(value("--credentials")?)),
+            "--tls" => args.tls = Some(PathBuf::from(value("--tls")?)),
             "--impl" => args.implementation = Some(value("--impl")?),
             "--takeover" => args.takeover = Some(value("--takeover")?),
             "--at-tick" => args.at_tick = Some(value("--at-tick")?.parse().map_err(|_| bad("--at-tick must be a tick >= 0".into()))?),
@@ -109,17 +111,23 @@ fn own_password(path: &Path, user: &str) -> Result<String, Failure> {
     Err(Failure::BadInput(format!("{file}: {user}: no password for this user (fix: regenerate the run's credentials)")))
 }
 
-fn client_config(endpoint: &str, user: &str, password: Option<&str>) -> String {
+/// The client's JSON5 config, as bus/acl.py `client_config`; `tls_link`: its `transport/link/tls` object.
+fn client_config(endpoint: &str, user: &str, password: Option<&str>, tls_link: Option<&str>) -> String {
     let q = |s: &str| format!("\"{}\"", s.replace('\\', "\\\\").replace('"', "\\\""));
-    let auth = password.map_or(String::new(), |p| {
-        format!(r#", "transport": {{"auth": {{"usrpwd": {{"user": {}, "password": {}}}}}}}"#, q(user), q(p))
-    });
+    let mut transport = Vec::new();
+    if let Some(p) = password {
+        transport.push(format!(r#""auth": {{"usrpwd": {{"user": {}, "password": {}}}}}"#, q(user), q(p)));
+    }
+    if let Some(link) = tls_link {
+        transport.push(format!(r#""link": {{"tls": {link}}}"#));
+    }
+    let auth = if transport.is_empty() { String::new() } else { format!(r#", "transport": {{{}}}"#, transport.join(", ")) };
     format!(r#"{{"mode": "client", "connect": {{"endpoints": [{}]}}, "scouting": {{"multicast": {{"enabled": false}}, "gossip": {{"enabled": false}}}}{auth}}}"#,
             q(endpoint))
 }
 
-fn connect(endpoint: &str, role: &str, password: Option<&str>) -> Result<zenoh::Session, Failure> {
-    let config = zenoh::Config::from_json5(&client_config(endpoint, role, password))
+fn connect(endpoint: &str, role: &str, password: Option<&str>, tls_link: Option<&str>) -> Result<zenoh::Session, Failure> {
+    let config = zenoh::Config::from_json5(&client_config(endpoint, role, password, tls_link))
         .map_err(|e| Failure::BadInput(format!("{role}: the endpoint {endpoint:?} is not valid ({e})")))?;
     let deadline = Instant::now() + CONNECT_TIMEOUT;
     loop {
@@ -160,7 +168,14 @@ fn run(args: Args) -> Result<u64, Failure> {
     }
     let password = args.credentials.as_deref().map(|c| own_password(c, &args.role)).transpose()?;
     let run_id = args.run_id.clone().unwrap_or_else(|| format!("{}-s{seed}", scenario.name));
-    let session = connect(&args.connect, &args.role, password.as_deref())?;
+    let tls_link = match &args.tls {
+        Some(folder) => {
+            simrob_bus::tls::require_tls_endpoint(&args.connect).map_err(Failure::BadInput)?;
+            Some(simrob_bus::tls::client_link_json(folder, &args.role).map_err(Failure::BadInput)?)
+        }
+        None => None,
+    };
+    let session = connect(&args.connect, &args.role, password.as_deref(), tls_link.as_deref())?;
     let keys = RunKeys::new(&run_id);
     let role = &args.role;
     let keys_prefix_swap = keys.ctl(&format!("swap/{role}"));
