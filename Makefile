@@ -25,9 +25,9 @@ demo: setup
 test: setup $(if $(CARGO),rust-test)
 	$(PY) -m pytest -q $(PYTEST_ARGS)
 
-# The Rust participant runtime (bus/rust): simrob-node-rs in bus/rust/target/release.
+# The Rust participant runtime (bus/rust): simrob-node-rs in bus/rust/target/release, and the tests' forging probe.
 rust:
-	cd $(RUST_DIR) && $(or $(CARGO),cargo) build --release --locked
+	cd $(RUST_DIR) && $(or $(CARGO),cargo) build --release --locked --bins --examples
 
 rust-test: rust
 	cd $(RUST_DIR) && $(CARGO) test --release --locked

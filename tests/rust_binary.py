@@ -20,3 +20,15 @@ def require_rust_binary() -> None:
     if os.environ.get("CI") == "true":
         pytest.fail(reason)
     pytest.skip(reason)
+
+
+def forge_probe() -> str:
+    """The Rust forging probe (bus/rust/simrob-bus/examples/forge_probe.rs, built by `make rust`)."""
+    require_rust_binary()
+    probe = rust_binary().parent / "examples" / "forge_probe"
+    if not probe.is_file():
+        reason = f"{probe} is not built; run `make rust`"
+        if os.environ.get("CI") == "true":
+            pytest.fail(reason)
+        pytest.skip(reason)
+    return str(probe)

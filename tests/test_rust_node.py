@@ -11,21 +11,25 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+import threading
 import time
 
 import pytest
 
+from bus.acl import Credentials
+from bus.codec import Envelope
 from bus.errors import SimulationError
 from bus.foreign import bridged, rust_binary
 from bus.inproc import Swap, run_scenario
+from bus.keys import RunKeys
 from bus.launcher import LocalStack, run_zenoh
-from bus.process import run_conductor
+from bus.process import connect, run_conductor
 from recorder.reader import RunReader
 from recorder.replay import replay
 from scenarios.counters.roles import Counter
 from scenarios.loader import SCENARIOS_DIR, load_scenario
 from tests.conftest import last_json, run_cli
-from tests.rust_binary import require_rust_binary
+from tests.rust_binary import forge_probe, require_rust_binary
 
 
 TICKS = 30
@@ -248,3 +252,156 @@ def test_run_impl_puts_a_role_in_rust(binary, tmp_path, python_fingerprint):
     logs = tmp_path / "counters-s1" / "logs"
     assert f"beta: rust:counter stepped {TICKS // 2} ticks" in (logs / "beta.log").read_text()  # period 2
     assert "rust:" not in (logs / "alpha.log").read_text()
+
+
+FORGE_TICKS, FORGED_PUTS = 150, 5_000
+
+
+def _seen_on(watcher, key: str) -> list[bytes]:
+    seen: list[bytes] = []
+    watcher.subscribe(key, lambda _k, payload: seen.append(bytes(payload)))
+    return seen
+
+
+@pytest.mark.rust
+def test_forged_puts_from_rust_with_another_roles_credentials_reach_no_reader(binary, tmp_path):
+    """The Rust forging probe logs in as beta and floods alpha's key (alpha in Rust) during the run: no
+    reader sees one of its puts; the same probe's puts under beta's own prefix arrive (the control)."""
+    probe = forge_probe()
+    scenario = counters_with(tmp_path, {"alpha"}).with_overrides(ticks=FORGE_TICKS)
+    expected = run_scenario(load_scenario("counters").with_overrides(ticks=FORGE_TICKS)).fingerprint
+    stack = LocalStack(scenario, tmp_path / "run", "rust-forge", record=False)
+    keys, forgers = RunKeys(stack.run_id), []
+    try:
+        stack.start_router()
+        stack.start_roles()
+        watcher = connect(stack.endpoint, "operator", stack.secrets, timeout_s=60.0)
+        alpha_seen, control_seen = _seen_on(watcher, keys.bb("alpha/count")), _seen_on(watcher, keys.bb("beta/probe"))
+        beta = Credentials.read(stack.secrets).passwords["beta"]
+
+        def forge(key: str, puts: int) -> subprocess.Popen:
+            return subprocess.Popen([probe, stack.endpoint, "beta", beta, key, "alpha", str(puts)],
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+        def on_tick(tick, _grant):
+            if tick == 1:  # every role has subscribed
+                forgers.append(forge(keys.bb("alpha/count"), FORGED_PUTS))
+
+        summary = run_conductor(scenario, stack.endpoint, stack.run_id, stack.secrets, False, 30.0, on_tick=on_tick)
+        flood_out, flood_err = forgers[0].communicate(timeout=120)
+        control = forge(keys.bb("beta/probe"), 50)
+        control.communicate(timeout=120)
+        deadline = time.monotonic() + 60.0
+        while not control_seen and time.monotonic() < deadline:
+            watcher.loop.drain()
+            time.sleep(0.05)
+        watcher.loop.drain()
+        watcher.close()
+    finally:
+        stack.stop()
+    assert forgers[0].returncode == 0 and flood_out.strip() == str(FORGED_PUTS), flood_err
+    assert control_seen, "the control: the probe's puts on beta's own keys never arrived"
+    assert all(Envelope.decode(p).owner == "alpha" for p in control_seen)
+    assert [p for p in alpha_seen if Envelope.decode(p).v["count"] == -1] == []
+    assert len(alpha_seen) == FORGE_TICKS            # alpha's own writes still reach every reader
+    assert summary.error is None and summary.fingerprint == expected and summary.forged == 0
+
+
+@pytest.mark.rust
+def test_rust_readers_count_and_drop_malformed_and_forged_envelopes(binary, tmp_path):
+    """Every counters role in Rust; a client with beta's credentials puts, each tick, two garbage samples
+    and one envelope claiming alpha on beta's key (the ACL lets beta write there): alpha, gamma and delta
+    read it, drop and count each one, and the run keeps the in-process fingerprint."""
+    scenario = counters_with(tmp_path, {"alpha", "beta", "gamma", "delta"}).with_overrides(ticks=FORGE_TICKS)
+    expected = run_scenario(load_scenario("counters").with_overrides(ticks=FORGE_TICKS)).fingerprint
+    stack = LocalStack(scenario, tmp_path / "run", "rust-fuzz", record=False)
+    key = RunKeys(stack.run_id).bb("beta/count")
+    try:
+        stack.start_router()
+        stack.start_roles()
+        fuzzer = connect(stack.endpoint, "beta", stack.secrets, timeout_s=60.0)
+
+        def inject(tick, _grant):
+            fuzzer.put(key, b"\xc1 not msgpack")
+            fuzzer.put(key, b"\x93\x01\x02\x03")   # msgpack, but not an envelope
+            fuzzer.put(key, Envelope(tick, "alpha", 10**6 + tick, {"count": -1}).encode())
+
+        summary = run_conductor(scenario, stack.endpoint, stack.run_id, stack.secrets, False, 30.0, on_tick=inject)
+        fuzzer.close()
+    finally:
+        stack.stop()
+    assert summary.error is None and stack.failed_roles() == {}
+    assert summary.fingerprint == expected
+    readers = 3  # alpha and delta read beta/count, gamma wakes on it
+    # the last ticks' samples can land after a role's final done: at least nine tenths must be counted
+    assert 0.9 * readers * 2 * FORGE_TICKS <= summary.dropped <= readers * 2 * FORGE_TICKS
+    assert 0.9 * readers * FORGE_TICKS <= summary.forged <= readers * FORGE_TICKS
+
+
+@pytest.mark.rust
+def test_simrob_node_with_impl_rust_runs_the_role_in_the_binary(binary, tmp_path, python_fingerprint):
+    """`simrob node alpha --impl rust:counter` (how compose and a second machine start a role) execs
+    simrob-node-rs: the run has the all-Python fingerprint and alpha's log is the Rust node's."""
+    stack = LocalStack(load_scenario("counters").with_overrides(ticks=TICKS), tmp_path, "node-impl", record=False)
+    try:
+        stack.start_router()
+        for role in stack.scenario.role_names:
+            if role == "alpha":
+                stack._spawn(role, ["node", role, *stack.common(), "--connect", stack.endpoint, "--credentials",
+                                    str(stack.secrets), "--impl", "rust:counter"])
+            else:
+                stack.start_role(role)
+        summary = run_conductor(stack.scenario, stack.endpoint, stack.run_id, stack.secrets, False, 30.0)
+    finally:
+        stack.stop()
+    assert summary.error is None and stack.failed_roles() == {}
+    assert summary.fingerprint == python_fingerprint
+    assert f"alpha: rust:counter stepped {TICKS} ticks" in (tmp_path / "logs" / "alpha.log").read_text()
+
+
+REFUSED_TICKS = 600
+
+
+@pytest.mark.rust
+def test_a_rust_node_with_a_bad_endpoint_wrong_credentials_or_a_held_role_is_refused(binary, tmp_path):
+    """While a run with alpha in Rust goes on (held back, 0.2 s a tick, until these attempts end): a second
+    Rust alpha is refused (the conductor welcomes the holder only), one with a wrong password cannot
+    connect, one with no protocol in its endpoint is bad input; each message names the role and the
+    endpoint, and the run keeps the all-Python fingerprint."""
+    expected = run_scenario(load_scenario("counters").with_overrides(ticks=REFUSED_TICKS)).fingerprint
+    scenario = counters_with(tmp_path, {"alpha"}).with_overrides(ticks=REFUSED_TICKS)
+    stack = LocalStack(scenario, tmp_path / "run", "rust-refused", record=False)
+    wrong = tmp_path / "wrong.txt"
+    wrong.write_text("not-alphas-password\n")
+    outcomes, threads = {}, []
+
+    def attempt(name: str, endpoint: str, credentials) -> None:
+        outcomes[name] = node("alpha", "--scenario", str(scenario.path), "--connect", endpoint, "--run-id",
+                              stack.run_id, "--credentials", str(credentials))
+
+    def on_tick(tick, _grant):
+        if tick == 1:  # every role is alive and welcomed
+            for args in (("second", stack.endpoint, stack.secrets), ("password", stack.endpoint, wrong),
+                         ("endpoint", stack.endpoint.partition("/")[2], stack.secrets)):
+                threads.append(threading.Thread(target=attempt, args=args))
+                threads[-1].start()
+        if any(t.is_alive() for t in threads):
+            time.sleep(0.2)
+
+    try:
+        stack.start_router()
+        stack.start_roles()
+        summary = run_conductor(scenario, stack.endpoint, stack.run_id, stack.secrets, False, 60.0, on_tick=on_tick)
+        for thread in threads:
+            thread.join()
+    finally:
+        stack.stop()
+    second, password, endpoint = outcomes["second"], outcomes["password"], outcomes["endpoint"]
+    assert second.returncode == 1, second.stderr
+    assert 'role "alpha"' in second.stderr and "already serves this role" in second.stderr
+    assert stack.endpoint in second.stderr
+    assert password.returncode == 1
+    assert f"alpha: cannot connect to the router at {stack.endpoint}" in password.stderr
+    assert endpoint.returncode == 2 and "alpha: the endpoint" in endpoint.stderr and "is not valid" in endpoint.stderr
+    assert summary.error is None and stack.failed_roles() == {}
+    assert summary.ticks == REFUSED_TICKS and summary.fingerprint == expected
