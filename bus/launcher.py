@@ -114,6 +114,7 @@ class LocalStack:
         impl = impl or self.impl_overrides.get(role)
         if role == RECORDER:
             args += ["--out", str(self.run_dir)]
+            args += [f"--recorded-impl={r}={i}" for r, i in sorted(self.impl_overrides.items())]
         if impl:
             args += ["--impl", impl]
         if role != RECORDER and is_rust(impl or self.scenario.role(role).impl):

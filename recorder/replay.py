@@ -208,7 +208,7 @@ def recorded_injections(reader: RunReader, live_roles: tuple[str, ...], last_tic
 def replay(recording: str | Path, live: list[str] | None = None, until: int | None = None,
            impl_overrides: dict[str, str] | None = None, workdir: Path | None = None) -> ReplayResult:
     """Re-run a recording: roles in `live` (default: all) run their current code (or `impl_overrides[role]`,
-    'module:Class'), the others play their recorded outputs; every tick up to `until` (default: the last
+    'module:Class', else the implementation the run was given with `simrob run --impl`), the others play their recorded outputs; every tick up to `until` (default: the last
     recorded tick) is compared key by key. Raises RecordingError for bad input."""
     from bus.inproc import run_scenario
 
@@ -227,11 +227,13 @@ def replay(recording: str | Path, live: list[str] | None = None, until: int | No
         unknown = [r for r in live_roles if r not in roles]
         if unknown:
             raise RecordingError(str(path), f"has no role {unknown[0]!r}", f"use one of: {', '.join(roles)}")
-        overrides = dict(impl_overrides or {})
-        not_live = [r for r in overrides if r not in live_roles]
+        given = dict(impl_overrides or {})
+        not_live = [r for r in given if r not in live_roles]
         if not_live:
             raise RecordingError(str(path), f"an implementation is given for role {not_live[0]!r}, which is not live",
                                  f"add --live {not_live[0]}")
+        recorded = {r: i for r, i in reader.metadata.get("impls", {}).items() if r in live_roles}
+        overrides = {**recorded, **given}   # the run's own `--impl` choices, unless told otherwise
         last = reader.last_tick if until is None else min(until, reader.last_tick)
         if last < 0:
             raise RecordingError(str(path), f"--until {until} is before the first tick", "give a tick >= 0")

@@ -105,7 +105,7 @@ class RunWriter:
     """
 
     def __init__(self, path: Path, scenario: Scenario, run_id: str, roles: list[str], *,
-                 segment: int = 0, resumed_after_tick: int | None = None):
+                 segment: int = 0, resumed_after_tick: int | None = None, impls: dict[str, str] | None = None):
         self.path = Path(path)
         self.segment = segment
         self.last_tick = resumed_after_tick
@@ -126,6 +126,8 @@ class RunWriter:
             "ticks": scenario.ticks, "roles": list(roles), "versions": package_versions(),
             "attachments": {name: hashlib.sha256(blobs[name]).hexdigest() for name in blobs},
         }
+        if impls:  # `simrob run --impl ROLE=IMPL`: a replay runs these roles with the same implementations
+            self.run_metadata["impls"] = dict(sorted(impls.items()))
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._stream = open(self.path, "wb")
         self._mcap = McapStream(self._stream, profile=PROFILE, library=LIBRARY)
@@ -161,7 +163,7 @@ class RunWriter:
                                  "resume into the run's own folder")
         last = reader.last_tick
         return cls(segment_path(run_dir, len(existing)), scenario, run_id, roles,
-                   segment=len(existing), resumed_after_tick=last)
+                   segment=len(existing), resumed_after_tick=last, impls=reader.metadata.get("impls"))
 
     def _channel(self, topic: str, metadata: dict[str, str]) -> int:
         channel_id = self._channels.get(topic)

@@ -69,7 +69,8 @@ def cmd_run(args) -> int:
             sinks = list(viewer)
             if record:
                 from recorder.writer import RunWriter
-                sinks.append(RunWriter(run_dir / "run.mcap", scenario, run_id, list(scenario.role_names)))
+                sinks.append(RunWriter(run_dir / "run.mcap", scenario, run_id, list(scenario.role_names),
+                                       impls=overrides))
             result = run_scenario(scenario, sinks=sinks, run_id=run_id, on_tick=on_tick, impl_overrides=overrides)
         else:
             result = run_zenoh(scenario, run_dir, run_id, record, missing_timeout_s=args.timeout, on_tick=on_tick,
@@ -202,13 +203,14 @@ def cmd_node(args) -> int:
         from recorder.writer import RunWriter
         out = Path(args.out)
         roles = list(scenario.role_names)
+        impls = dict(item.partition("=")[::2] for item in args.recorded_impl)
 
         def open_writer(resumed: bool) -> list:
             """Continue the recording after a crash of the recorder; a new run starts a new one."""
             if resumed and segment_paths(out):
                 return [RunWriter.resume(out, scenario, run_id, roles)]
             _clear_recording(out)
-            return [RunWriter(out / "run.mcap", scenario, run_id, roles)]
+            return [RunWriter(out / "run.mcap", scenario, run_id, roles, impls=impls)]
 
         run_recorder(args.connect, run_id, credentials, open_writer, tls=_tls_dir(args))
         return EXIT_OK
@@ -444,6 +446,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--credentials", help="the run's credentials file (user:password lines) or a password file")
     p.add_argument("--impl", help="another implementation module:Class or rust:<name> for this role")
     p.add_argument("--out", default="runs", help="recorder only: the run folder to write run.mcap into")
+    p.add_argument("--recorded-impl", action="append", default=[], metavar="ROLE=IMPL",
+                   help="recorder only: a role the run's `--impl` gave another implementation (into the metadata)")
     p.add_argument("--tls", help="the run's certificate folder (`simrob certs`); the endpoint is tls/HOST:PORT")
     p.set_defaults(func=cmd_node)
 

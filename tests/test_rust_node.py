@@ -405,3 +405,32 @@ def test_a_rust_node_with_a_bad_endpoint_wrong_credentials_or_a_held_role_is_ref
     assert endpoint.returncode == 2 and "alpha: the endpoint" in endpoint.stderr and "is not valid" in endpoint.stderr
     assert summary.error is None and stack.failed_roles() == {}
     assert summary.ticks == REFUSED_TICKS and summary.fingerprint == expected
+
+
+SKEWED = "scenarios.counters.roles:SkewedCounter"
+
+
+def test_run_impl_is_recorded_and_replay_uses_it(tmp_path):
+    """alpha runs as SkewedCounter (other outputs than the scenario's Counter): the recording's metadata
+    names it, and a plain replay re-runs alpha with it and matches; replaying with the scenario's own
+    Counter diverges."""
+    result = run_cli("run", "counters", "--ticks", str(TICKS), "--transport", "inproc", "--no-rrd", "--out",
+                     str(tmp_path), "--json", "--impl", f"alpha={SKEWED}")
+    assert result.returncode == 0, result.stderr
+    run_dir = tmp_path / "counters-s1"
+    assert RunReader(run_dir, quiet=True).metadata["impls"] == {"alpha": SKEWED}
+    again = replay(run_dir)
+    assert again.equal, again.first_divergence
+    assert again.fingerprint == last_json(result.stdout)["fingerprint"]
+    assert not replay(run_dir, impl_overrides={"alpha": PYTHON}).equal
+
+
+@pytest.mark.rust
+def test_a_zenoh_run_with_a_rust_role_records_it_and_replays_through_the_binary(binary, tmp_path, python_fingerprint):
+    result = run_cli("run", "counters", "--ticks", str(TICKS), "--no-rrd", "--out", str(tmp_path), "--json",
+                     "--impl", "beta=rust:counter")
+    assert result.returncode == 0, result.stderr
+    run_dir = tmp_path / "counters-s1"
+    assert RunReader(run_dir, quiet=True).metadata["impls"] == {"beta": "rust:counter"}
+    again = replay(run_dir)
+    assert again.equal and again.fingerprint == python_fingerprint
