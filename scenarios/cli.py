@@ -69,7 +69,8 @@ def cmd_run(args) -> int:
             sinks = list(viewer)
             if record:
                 from recorder.writer import RunWriter
-                sinks.append(RunWriter(run_dir / "run.mcap", scenario, run_id, list(scenario.role_names)))
+                sinks.append(RunWriter(run_dir / "run.mcap", scenario, run_id, list(scenario.role_names),
+                                       impls=overrides))
             result = run_scenario(scenario, sinks=sinks, run_id=run_id, on_tick=on_tick, impl_overrides=overrides)
         else:
             result = run_zenoh(scenario, run_dir, run_id, record, missing_timeout_s=args.timeout, on_tick=on_tick,
@@ -202,21 +203,21 @@ def cmd_node(args) -> int:
         from recorder.writer import RunWriter
         out = Path(args.out)
         roles = list(scenario.role_names)
+        impls = dict(item.partition("=")[::2] for item in args.recorded_impl)
 
         def open_writer(resumed: bool) -> list:
             """Continue the recording after a crash of the recorder; a new run starts a new one."""
             if resumed and segment_paths(out):
                 return [RunWriter.resume(out, scenario, run_id, roles)]
             _clear_recording(out)
-            return [RunWriter(out / "run.mcap", scenario, run_id, roles)]
+            return [RunWriter(out / "run.mcap", scenario, run_id, roles, impls=impls)]
 
         run_recorder(args.connect, run_id, credentials, open_writer, tls=_tls_dir(args))
         return EXIT_OK
     rust = _rust_impl(scenario, args.role, args.impl)
     if rust:
         from bus.foreign import run_rust_role
-        _refuse_tls_for_rust("node", args, rust)
-        run_rust_role(scenario, args.role, args.connect, run_id, credentials, rust)
+        run_rust_role(scenario, args.role, args.connect, run_id, credentials, rust, tls=_tls_dir(args))
     run_role(scenario, args.role, args.connect, run_id, credentials, impl=args.impl, tls=_tls_dir(args))
     return EXIT_OK
 
@@ -240,14 +241,6 @@ def _rust_impl(scenario, role: str, impl: str | None) -> str | None:
     from bus.foreign import is_rust
     chosen = impl or (scenario.role(role).impl if role in scenario.role_names else None)
     return chosen if is_rust(chosen) else None
-
-
-def _refuse_tls_for_rust(command: str, args, rust: str) -> None:
-    """simrob-node-rs speaks plain tcp/ links only: a TLS run cannot take a Rust role."""
-    if _tls_dir(args) is not None:
-        raise ScenarioError(f"simrob {command} {args.role}", "--tls",
-                            f"{rust} runs in simrob-node-rs, which has no TLS links yet",
-                            "run this role in Python, or the run without --tls")
 
 
 def _join_run(args) -> tuple["Scenario", str, Path | None, str]:  # noqa: F821
@@ -283,8 +276,8 @@ def cmd_swap(args) -> int:
     rust = _rust_impl(scenario, args.role, args.impl)
     if rust:
         from bus.foreign import run_rust_role
-        _refuse_tls_for_rust("swap", args, rust)
-        run_rust_role(scenario, args.role, endpoint, run_id, credentials, rust, takeover=takeover)
+        run_rust_role(scenario, args.role, endpoint, run_id, credentials, rust, takeover=takeover,
+                      tls=_tls_dir(args))
     steps = run_role(scenario, args.role, endpoint, run_id, credentials, impl=args.impl, takeover=takeover,
                      tls=_tls_dir(args))
     print(json.dumps({"role": args.role, "impl": args.impl, "steps": steps}))
@@ -453,6 +446,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--credentials", help="the run's credentials file (user:password lines) or a password file")
     p.add_argument("--impl", help="another implementation module:Class or rust:<name> for this role")
     p.add_argument("--out", default="runs", help="recorder only: the run folder to write run.mcap into")
+    p.add_argument("--recorded-impl", action="append", default=[], metavar="ROLE=IMPL",
+                   help="recorder only: a role the run's `--impl` gave another implementation (into the metadata)")
     p.add_argument("--tls", help="the run's certificate folder (`simrob certs`); the endpoint is tls/HOST:PORT")
     p.set_defaults(func=cmd_node)
 
