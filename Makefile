@@ -32,9 +32,9 @@ rust:
 rust-test: rust
 	cd $(RUST_DIR) && $(CARGO) test --release --locked
 
-# Skips the tests that need Docker or network namespaces, and the soak.
+# Skips the tests that need Docker or network namespaces, the soak and the emulated arm64 host.
 test-fast: setup
-	$(PY) -m pytest -q -m "not docker and not netns and not soak" $(PYTEST_ARGS)
+	$(PY) -m pytest -q -m "not docker and not netns and not soak and not arm64" $(PYTEST_ARGS)
 
 clean:
 	rm -rf $(VENV) runs build *.egg-info

@@ -6,7 +6,6 @@ import shapely
 from shapely.geometry import Point
 import trimesh
 from shapely.geometry.base import BaseGeometry
-from trimesh.ray.ray_pyembree import RayMeshIntersector
 
 from world.shapes import Solid, place
 
@@ -90,8 +89,7 @@ class Environment:
             self._vertices = np.vstack(vertices)
             self._faces = np.vstack(faces)
             self._owners = np.concatenate(owners)
-            mesh = trimesh.Trimesh(self._vertices, self._faces, process=False, validate=False)
-            self._caster = RayMeshIntersector(mesh)
+            self._ray_mesh = trimesh.Trimesh(self._vertices, self._faces, process=False, validate=False)
             tri = self._vertices[self._faces]
             self._v0 = tri[:, 0]
             e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
@@ -100,7 +98,8 @@ class Environment:
                                              e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]])
         else:
             self._faces = np.zeros((0, 3), dtype=np.int64)
-            self._caster = None
+            self._ray_mesh = None
+        self._caster = None         # built at the first cast (_ray_caster)
         outlines = [self._placed[n][1] for n in names]
         self._tree = shapely.STRtree(outlines)
         self._outlines = outlines
@@ -118,6 +117,15 @@ class Environment:
             self._rebuild()
         return trimesh.Trimesh(self._vertices, self._faces, process=False)
 
+    def _ray_caster(self):
+        """Embree's intersector of the combined mesh, None when there is none. Embree is imported here, not
+        with the module, and only for rays: the scenario loader checks every role (the world's start pose
+        too), and a control role may run on a host with no Embree wheel (arm64)."""
+        if self._caster is None and self._ray_mesh is not None:
+            from trimesh.ray.ray_pyembree import RayMeshIntersector
+            self._caster = RayMeshIntersector(self._ray_mesh)
+        return self._caster
+
     # queries -----------------------------------------------------------------------------------
     def cast(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """First hits of rays (n, 3) origins and unit directions, m: (distance (n,) float64 m, inf when
@@ -127,9 +135,10 @@ class Environment:
         n = origins.shape[0]
         distance = np.full(n, np.inf)
         owner = np.full(n, -1, dtype=np.int64)
-        if self._caster is None or n == 0:
+        caster = self._ray_caster()
+        if caster is None or n == 0:
             return distance, owner
-        tri = np.asarray(self._caster.intersects_first(origins, directions), dtype=np.int64)
+        tri = np.asarray(caster.intersects_first(origins, directions), dtype=np.int64)
         hit = np.flatnonzero(tri >= 0)
         if hit.size:
             t_ids = tri[hit]
