@@ -37,7 +37,8 @@ def monitor_after(scenario):
 
 def test_an_unmapped_box_passed_by_becomes_a_polygon_on_its_outline(tmp_path):
     path = write(tmp_path, ticks=160, particles=100)
-    path.write_text(path.read_text().replace("pose = [1.05, 1.10, 0.0]", "pose = [0.99, 1.10, 0.0]"))
+    path.write_text(path.read_text().replace("pose = [1.05, 1.10, 0.0]", "pose = [0.99, 1.10, 0.0]")
+                    .replace('init = "known"', 'init = "known"\nlocalized_rule = "thesis"'))
     monitor, last = monitor_after(load_scenario(path))
     box = Polygon([[0.94, 1.05], [1.04, 1.05], [1.04, 1.15], [0.94, 1.15]])
     assert last["world/collisions"]["count"] == 0
