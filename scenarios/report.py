@@ -11,7 +11,6 @@ from typing import Any
 import numpy as np
 
 from recorder import rerun_style as style
-from scenarios import plotting
 
 PAGE_WIDTH_PX = 960
 
@@ -77,6 +76,7 @@ def read_series(reader) -> RunSeries:
 
 
 def _map_figure(series: RunSeries, walls: list[np.ndarray], path: Path) -> Path:
+    from scenarios import plotting  # matplotlib: imported only when a report is drawn
     fig, (ax,) = plotting.figure(1, 1, height_in=4.2)
     for wall in walls:
         ax.plot(wall[:, 0], wall[:, 1], color=_hex(style.WALL), lw=1.4)
@@ -97,6 +97,7 @@ def _map_figure(series: RunSeries, walls: list[np.ndarray], path: Path) -> Path:
 
 
 def _series_figure(series: RunSeries, dt_s: float, path: Path) -> Path:
+    from scenarios import plotting
     fig, (top, bottom) = plotting.figure(2, 1, height_in=3.4, sharex=True)
     if series.estimate:
         e = np.array([row[:5] for row in series.estimate], dtype=np.float64)

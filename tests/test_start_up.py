@@ -50,3 +50,12 @@ def test_a_process_for_one_role_checks_only_that_role(tmp_path):
     assert load_scenario(toml, ("vital", "localizer")).role("world").impl == "world.participant:World"
     with pytest.raises(ScenarioError):
         load_scenario(toml, ("world",))
+
+
+def test_the_command_line_of_a_role_process_imports_no_plotting_library():
+    probe = ("import json, sys, scenarios.cli as cli; cli.build_parser().parse_args(['node', 'vital', '--scenario', 'trinity', '--connect', 'tcp/127.0.0.1:7447']); "
+             "print(json.dumps(sorted({m.split('.')[0] for m in sys.modules} & set(sys.argv[1:]))))")
+    done = subprocess.run([sys.executable, "-c", probe, *HEAVY], capture_output=True, text=True, timeout=240,
+                          cwd=REPO)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout.strip().splitlines()[-1]) == []
