@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Callable
 
 from bus.acl import OPERATOR, ROUTER_USER, Credentials
 from bus.conductor import RECORDER
@@ -18,6 +19,7 @@ from bus.timing import LOG_PREFIX
 from bus.scenario import Scenario
 
 STOP_GRACE_S = 10.0
+ROUTER_START_S = 20.0  # the router listens within this, or the run fails
 STACK_FILE = "stack.json"
 
 
@@ -76,7 +78,8 @@ class LocalStack:
             "scenario": str(self.scenario.path), "seed": self.scenario.seed, "ticks": self.scenario.ticks,
             "run_id": self.run_id, "tls": str(self.tls) if self.tls else None}, indent=1))
 
-    def start_router(self) -> None:
+    def start_router(self, wait: bool = True) -> None:
+        """Start the router process; wait=False returns at once (wait_for_router before conducting)."""
         if self.tls:
             self._check_tls()
         self.write_stack_file()
@@ -84,8 +87,13 @@ class LocalStack:
         Credentials.generate(roles + [RECORDER, OPERATOR, ROUTER_USER]).write(self.secrets)
         self._spawn("router", ["router", *self.common(), "--listen", self.endpoint,
                                "--credentials", str(self.secrets)] + ([] if self.acl else ["--no-acl"]))
-        if not wait_for_port("127.0.0.1", self.port, 20.0):
-            raise SimulationError("router", None, self.endpoint, "the router did not start listening within 20 s; "
+        if wait:
+            self.wait_for_router()
+
+    def wait_for_router(self) -> None:
+        if not wait_for_port("127.0.0.1", self.port, ROUTER_START_S):
+            raise SimulationError("router", None, self.endpoint, "the router did not start listening within "
+                                  f"{ROUTER_START_S:g} s; "
                                   f"see {self.logs / 'router.log'}")
 
     def _check_tls(self) -> None:
@@ -142,8 +150,9 @@ class LocalStack:
         if self.record:
             self.start_role(RECORDER)
 
-    def stop(self) -> None:
-        deadline = time.monotonic() + STOP_GRACE_S
+    def stop(self, grace_s: float = STOP_GRACE_S) -> None:
+        """Wait up to grace_s for the processes to leave (0: a failed start, stop them now), then the router."""
+        deadline = time.monotonic() + grace_s
         for name, process in self.processes.items():
             if name == "router":
                 continue
@@ -174,14 +183,22 @@ class LocalStack:
 
 def run_zenoh(scenario: Scenario, run_dir: Path, run_id: str, record: bool, missing_timeout_s: float = 30.0,
               on_tick=None, extra_sinks: list | None = None, tls: Path | None = None,
-              impl_overrides: dict[str, str] | None = None) -> RunResult:
+              impl_overrides: dict[str, str] | None = None, while_starting: Callable[[], None] | None = None) -> RunResult:
     """Run `scenario` as separate processes over a local Zenoh router; raises SimulationError on failure.
-    `tls`: a certificate folder (`simrob certs`) for TLS links with mutual authentication."""
+    `tls`: a certificate folder (`simrob certs`) for TLS links with mutual authentication. `while_starting`:
+    work done while the processes start (the scenario's checks); what it raises stops them all at once."""
     stack = LocalStack(scenario, run_dir, run_id, record, tls=tls, impl_overrides=impl_overrides)
     started = time.perf_counter()
     try:
-        stack.start_router()
+        stack.start_router(wait=False)  # the roles import and connect while the router starts
         stack.start_roles()
+        try:
+            if while_starting is not None:
+                while_starting()
+            stack.wait_for_router()
+        except Exception:
+            stack.stop(grace_s=0.0)  # nothing was granted yet: nothing to finish
+            raise
         summary = run_conductor(scenario, stack.endpoint, run_id, stack.secrets, record, missing_timeout_s,
                                 on_tick=on_tick, taps=extra_sinks, tls=stack.tls)
     finally:

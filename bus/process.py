@@ -20,6 +20,7 @@ from bus.scenario import Scenario
 
 
 TAKEOVER_TIMEOUT_S = 60.0
+CONNECT_TIMEOUT_S = 30.0  # a role started beside its router waits this long for it to listen
 DUPLICATE_GIVE_UP_S = 10.0  # a second instance of a role waits this long for the first to go, then leaves
 
 
@@ -66,7 +67,7 @@ def run_role(scenario: Scenario, role: str, endpoint: str, run_id: str, credenti
              impl: str | None = None, takeover: dict | None = None, tls: Path | None = None) -> int:
     """Run one role until the run's final grant (or until it is retired by a swap); returns its steps.
     `takeover` makes it a new instance that replaces the running one (see Node); `tls`: see connect."""
-    transport = connect(endpoint, role, credentials, tls=tls)
+    transport = connect(endpoint, role, credentials, timeout_s=CONNECT_TIMEOUT_S, tls=tls)
     node = make_node(scenario, role, RunKeys(run_id), transport, impl=impl, takeover=takeover)
     give_up = time.monotonic() + DUPLICATE_GIVE_UP_S
     node.start()
@@ -97,7 +98,7 @@ def log_tick_times(role: str, times: dict) -> None:
 def run_recorder(endpoint: str, run_id: str, credentials: Path | None, open_sinks, tls: Path | None = None) -> int:
     """Run the recorder role until the final grant; returns the last tick persisted.
     `open_sinks(resumed)` opens the sinks: resumed is True when this recorder continues a run."""
-    transport = connect(endpoint, RECORDER, credentials, tls=tls)
+    transport = connect(endpoint, RECORDER, credentials, timeout_s=CONNECT_TIMEOUT_S, tls=tls)
     node = RecordNode(RunKeys(run_id), transport, [], open_sinks=open_sinks)
     node.start()
     transport.loop.run(until=lambda: node.finished)

@@ -47,8 +47,10 @@ def _progress(total: int, quiet: bool):
 def cmd_run(args) -> int:
     from bus.inproc import run_scenario
     from bus.launcher import run_zenoh
+    from scenarios.loader import check_roles
 
-    scenario = _scenario(args)
+    zenoh = args.transport == "zenoh"  # over zenoh the roles' checks run while the processes start
+    scenario = _scenario(args, check=() if zenoh else None)
     overrides = _impl_overrides(scenario, args.impl, args.transport)
     run_id = args.run_id or default_run_id(scenario)
     run_dir = Path(args.out) / run_id
@@ -73,7 +75,8 @@ def cmd_run(args) -> int:
             result = run_scenario(scenario, sinks=sinks, run_id=run_id, on_tick=on_tick, impl_overrides=overrides)
         else:
             result = run_zenoh(scenario, run_dir, run_id, record, missing_timeout_s=args.timeout, on_tick=on_tick,
-                               extra_sinks=viewer, tls=_tls_dir(args), impl_overrides=overrides)
+                               extra_sinks=viewer, tls=_tls_dir(args), impl_overrides=overrides,
+                               while_starting=lambda: check_roles(scenario))
     finally:
         stop_progress()
     report = result.as_dict()

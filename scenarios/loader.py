@@ -148,7 +148,12 @@ def load_scenario(name_or_path: str | Path, check: Collection[str] | None = None
     scenario = Scenario(path=path, name=run["name"], seed=run["seed"], dt_s=run["dt_s"], ticks=run["ticks"],
                         roles=tuple(spec for spec, _ in roles), events=tuple(events),
                         sections=MappingProxyType(sections), description=run["description"])
-    for spec, cls in roles:
-        if check is None or spec.name in check:
-            cls.check(scenario, spec)
+    check_roles(scenario, check)
     return scenario
+
+
+def check_roles(scenario: Scenario, roles: Collection[str] | None = None) -> None:
+    """Run the `check` of every role of `scenario` (or of those named in `roles`); raises ScenarioError."""
+    for spec in scenario.roles:
+        if roles is None or spec.name in roles:
+            import_impl(spec.impl, str(scenario.path), f"roles.{spec.name}.impl").check(scenario, spec)

@@ -59,3 +59,21 @@ def test_the_command_line_of_a_role_process_imports_no_plotting_library():
                           cwd=REPO)
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout.strip().splitlines()[-1]) == []
+
+
+def test_a_zenoh_run_checks_its_roles_while_the_processes_start_and_stops_them_on_bad_input(tmp_path):
+    """The launcher's checks run beside the starting router and roles; a failed one is still a ScenarioError
+    (exit 2, naming the field) and leaves no router listening."""
+    from bus.process import wait_for_port
+    folder = tmp_path / "trinity"
+    shutil.copytree(REPO / "scenarios" / "trinity", folder)
+    toml = folder / "scenario.toml"
+    toml.write_text(toml.read_text().replace('[world]\nplan = "plan.dxf"', '[world]\nplan = "missing.dxf"'))
+    done = subprocess.run([sys.executable, "-m", "scenarios.cli", "run", str(toml), "--ticks", "5",
+                           "--out", str(tmp_path / "runs"), "--no-rrd"], capture_output=True, text=True,
+                          timeout=240, cwd=REPO)
+    assert done.returncode == 2, done.stderr
+    assert "world.plan" in done.stderr
+    stack = json.loads(next((tmp_path / "runs").glob("*/stack.json")).read_text())
+    assert (tmp_path / "runs" / stack["run_id"] / "logs" / "router.log").is_file()  # it had started
+    assert not wait_for_port("127.0.0.1", int(stack["endpoint"].rsplit(":", 1)[1]), 0.5)
