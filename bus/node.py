@@ -35,11 +35,12 @@ def check_reads(role: str, reads: tuple[str, ...]) -> None:
 def takes_state(role: str, key: str, checkpoint: dict[str, Any], impl: str, state_format: str | None) -> bool:
     """Whether this implementation restores the checkpoint's state: yes when both name the same
     `state_format` (or neither does and the implementation is the same); no, starting its own state cold,
-    when it names none and the checkpoint is another implementation's; else a SimulationError."""
+    when the checkpoint is another implementation's and one of the two names no format (nothing says the
+    layouts agree: a scripted driver handing over to the behaviours); else a SimulationError."""
     theirs, their_impl = checkpoint.get("state_format"), checkpoint.get("impl", impl)
     if theirs == state_format and (theirs is not None or their_impl == impl):
         return True
-    if state_format is None and their_impl != impl:
+    if None in (theirs, state_format) and their_impl != impl:
         return False
     raise SimulationError(role, checkpoint.get("tick"), key,
                           f"the checkpoint's state is in format {theirs or '(undeclared)'} (written by {their_impl}), "

@@ -397,7 +397,8 @@ impl Node {
         let their_impl = checkpoint.get("impl").and_then(Value::as_str).unwrap_or(&self.implementation).to_string();
         let theirs = checkpoint.get("state_format").and_then(Value::as_str);
         let ours = self.participant.state_format();
-        let cold = ours.is_none() && their_impl != self.implementation; // declares no format: starts its state cold
+        // another implementation's checkpoint, and one of the two names no format: its state starts cold
+        let cold = (ours.is_none() || theirs.is_none()) && their_impl != self.implementation;
         if !cold && (theirs != ours || (theirs.is_none() && their_impl != self.implementation)) {
             let tick = checkpoint.get("tick").and_then(Value::as_i64).unwrap_or(0).max(0) as u64;
             return Err(NodeError::Step { tick, problem: format!(
