@@ -6,7 +6,7 @@ import uuid
 from dataclasses import replace
 from typing import Callable, Protocol
 
-from bus.codec import CodecError, Envelope, decode_value
+from bus.codec import CodecError, Envelope, decode_value, encode_value
 from bus.conductor import RECORDER
 from bus.keys import RunKeys
 from bus.messages import Done, Grant
@@ -47,6 +47,9 @@ class RecordNode:
         self.summary: dict = {}
         self.announced = False
         self.events: list[tuple[str, int, dict]] = []
+        self.sim_ns_per_tick: int | None = None    # known once a tick is persisted
+        self.written: set[tuple[str, int, bytes]] = set()   # events written, each once (answers are re-sent)
+        self.resumed_at = -1                         # a restarted recorder's events up to here are in its last segment
         self.instance = uuid.uuid4().hex
         self.times = TickTimes()
 
@@ -68,7 +71,7 @@ class RecordNode:
     def _on_checkpoint(self, replies: list[tuple[str, bytes]]) -> None:
         state = own_checkpoint(replies, RECORDER)
         if state is not None:
-            self.persisted = state["persisted"]
+            self.persisted = self.resumed_at = state["persisted"]
             self.grants = {int(t): bytes(g) for t, g in state["grants"]}
             self.last_done = Done.decode(state["done"])
         self._hello()
@@ -103,17 +106,31 @@ class RecordNode:
         except (CodecError, KeyError, TypeError, ValueError):
             self.replica.dropped += 1
             return
-        if tick > self.persisted and (kind, tick, event) not in self.events:
+        if (kind, tick, event) in self.events:
+            return
+        if tick > self.persisted:
             self.events.append((kind, tick, event))
+        elif self.sim_ns_per_tick is not None and tick > self.resumed_at:
+            # announced on another key than the grants, it can arrive after a later grant made this
+            # recorder persist its tick: written now, at its own tick's time, rather than lost
+            self._write_event(kind, tick, event)
 
     def _write_events(self, up_to_tick: int, sim_ns_per_tick: int) -> None:
+        self.sim_ns_per_tick = sim_ns_per_tick
         due = sorted((e for e in self.events if e[1] <= up_to_tick), key=lambda e: (e[1], e[2]["role"]))
         self.events = [e for e in self.events if e[1] > up_to_tick]
         for kind, tick, payload in due:
-            for sink in self.sinks:
-                write_event = getattr(sink, "write_event", None)
-                if write_event is not None:
-                    write_event(kind, tick, tick * sim_ns_per_tick, payload)
+            self._write_event(kind, tick, payload)
+
+    def _write_event(self, kind: str, tick: int, payload: dict) -> None:
+        once = (kind, tick, encode_value(payload))
+        if once in self.written:
+            return
+        self.written.add(once)
+        for sink in self.sinks:
+            write_event = getattr(sink, "write_event", None)
+            if write_event is not None:
+                write_event(kind, tick, tick * self.sim_ns_per_tick, payload)
 
     def _on_sample(self, keyexpr: str, payload: bytes) -> None:
         started = time.perf_counter()
