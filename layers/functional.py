@@ -38,6 +38,7 @@ class FunctionalConfig:
 
     goals_m: tuple[tuple[float, float], ...] = ()
     goal_tolerance_m: float = 0.05
+    goal_margin_m: float = 0.0
     waypoint_tolerance_m: float = 0.05
     reverse_above_rad: float = math.radians(120.0)
     ahead_below_rad: float = math.radians(45.0)
@@ -70,13 +71,17 @@ def parse_config(file: str, params: Mapping[str, Any]) -> FunctionalConfig:
     plain = {"goal_tolerance_m", "waypoint_tolerance_m", "imminent_collision_m", "collision_s", "no_progress_s",
              "progress_m", "max_reverse_s", "plan_timeout_s", "lost_after_s"}
     angles = {"reverse_above", "ahead_below", "front_half_angle"}
-    allowed = {"goals"} | plain | {f"{a}_deg" for a in angles} | {f"{a}_rad" for a in angles} | mmaa_names | set(KEYS)
+    allowed = {"goals", "goal_margin_m"} | plain | {f"{a}_deg" for a in angles} | {f"{a}_rad" for a in angles} | mmaa_names | set(KEYS)
     t = Fields(file, "roles.functional", params, allowed)
     goals = params.get("goals", ())
     if not isinstance(goals, (list, tuple)):
         raise ScenarioError(file, "roles.functional.goals", "must be a list of [x, y]", "write goals = [[1.0, 2.0]]")
     goals_m = tuple(_point(file, f"roles.functional.goals[{i}]", g) for i, g in enumerate(goals))
     values: dict[str, Any] = {name: t.number(name, getattr(base, name), positive=True) for name in plain}
+    values["goal_margin_m"] = t.number("goal_margin_m", base.goal_margin_m, non_negative=True)
+    if values["goal_margin_m"] >= values["goal_tolerance_m"]:
+        raise ScenarioError(file, "roles.functional.goal_margin_m", "must be below goal_tolerance_m",
+                            "e.g. goal_tolerance_m = 0.05, goal_margin_m = 0.02")
     for a in angles:
         values[f"{a}_rad"] = t.angle(a, getattr(base, f"{a}_rad"), positive=True, limit_rad=math.pi)
     if values["ahead_below_rad"] >= values["reverse_above_rad"]:
@@ -330,7 +335,7 @@ class Functional(Participant):
         if pursuing:
             x, y, theta = estimate[:3]
             dx, dy = goal[0] - x, goal[1] - y
-            reached = math.sqrt(dx * dx + dy * dy) <= c.goal_tolerance_m
+            reached = math.sqrt(dx * dx + dy * dy) <= c.goal_tolerance_m - c.goal_margin_m
             target = self.mida.target_m
             if target is not None:
                 bearing = abs(float(detmath.wrap_angle(detmath.atan2(target[1] - y, target[0] - x) - theta)))

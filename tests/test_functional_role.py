@@ -110,6 +110,7 @@ def test_reads_exclude_ground_truth_and_keys_are_params(tmp_path):
 @pytest.mark.parametrize("params, field", [
     ("goals = [[1.0]]", "goals[0]"), ("goals = 3", "goals"), ('goals = [[1.0, "a"]]', "goals[0]"),
     ("goal_tolerance_m = -0.1", "goal_tolerance_m"), ("life_readings = 0", "life_readings"),
+    ("goal_margin_m = 0.05", "goal_margin_m"), ("goal_margin_m = -0.01", "goal_margin_m"),
     ("merge_range_frac = -0.1", "merge_range_frac"), ('plan_key = "plan"', "plan_key"), ("speed = 1", "speed"),
     ("reverse_above_deg = 30", "ahead_below_deg"), ("reverse_above_rad = 120", "reverse_above_rad"),
 ])
@@ -166,6 +167,19 @@ def test_a_plan_is_followed_waypoint_by_waypoint_and_the_goal_reached(tmp_path):
     out = driver.step(localizer__estimate=estimate(y=0.9))
     assert out["state"]["state"] == "following_plan" and out["state"]["reason"] == "target_ahead"
     out = driver.step(localizer__estimate=estimate(y=1.17))
+    assert (out["state"]["state"], out["state"]["reason"]) == ("stopped", "goal_reached")
+
+
+def test_with_a_goal_margin_the_estimate_must_come_within_the_tolerance_minus_the_margin(tmp_path):
+    """goal_tolerance_m 5 cm, goal_margin_m 2 cm: 4 cm from the goal is not yet reached, 2.9 cm is."""
+    driver = Driver(load_scenario(write(tmp_path, "goals = [[1.15, 1.2]]\ngoal_margin_m = 0.02")))
+    driver.step()
+    driver.step(localizer__estimate=estimate())
+    path = np.array([[1.15, 0.68], [1.15, 1.2]])
+    driver.step(deliberative__plan={"request_id": 1, "status": "ok", "waypoints_m": path})
+    out = driver.step(localizer__estimate=estimate(y=1.16))
+    assert out["state"]["state"] == "following_plan" and out["target"]["final"]
+    out = driver.step(localizer__estimate=estimate(y=1.171))
     assert (out["state"]["state"], out["state"]["reason"]) == ("stopped", "goal_reached")
 
 

@@ -25,11 +25,13 @@ KILLS = {60: "localizer", 90: "vital", 120: "functional", 150: "deliberative"}
 OPERATOR_GOAL = [0.46, 1.97]   # room1
 
 
-def _known_start(folder, goals: str | None = None):
+def _known_start(folder, goals: str | None = None, goal_margin_m: float | None = None):
     """trinity from a known start with 200 particles (it plans within a dozen ticks, so a short run holds
-    every control role at work); `goals` replaces the goal list."""
+    every control role at work); `goals` replaces the goal list, `goal_margin_m` the functional's margin."""
     path = arena_folder(folder)
     text = path.read_text().replace('particles = 500\ninit = "uniform"', 'particles = 200\ninit = "known"')
+    if goal_margin_m is not None:
+        text = text.replace("goal_margin_m = 0.02", f"goal_margin_m = {goal_margin_m}")
     if goals is not None:
         start = text.index("goals = [")
         text = text[:start] + f"goals = {goals}" + text[text.index("\n", start):]
@@ -94,8 +96,9 @@ def test_each_control_role_killed_and_restarted_leaves_the_fingerprint_unchanged
 
 
 def test_an_operator_goal_is_pursued_recorded_and_replayed_exactly(tmp_path):
-    """The only goal of the list is the start: reached at once; the operator's goal at tick 100 is next."""
-    scenario = _known_start(tmp_path, goals="[[1.15, 0.70]]")
+    """The only goal of the list is the start: reached at once (the estimate within the whole tolerance); the
+    operator's goal at tick 100 is next."""
+    scenario = _known_start(tmp_path, goals="[[1.15, 0.70]]", goal_margin_m=0.0)
     event = {"action": "goal", "goal_m": OPERATOR_GOAL}
     run = _record_in_process(scenario, tmp_path / "run", injections=[(100, [event])])
     assert [event] in _values(tmp_path / "run", "director/events")
