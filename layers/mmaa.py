@@ -26,10 +26,12 @@ count. A polygon already in the map that later readings see through (`filtered.l
 is lost, LP and LD are dropped (`forget`): they were placed from a wrong pose.
 
 Removal: a filtered reading longer than the map predicts crosses the mapped walls between the sensor
-and its hit. Each crossing (not within `end_margin_m` of a wall's ends, where door jambs and the
-estimate's error make it ambiguous, nor at a grazing angle below `min_crossing_sine`) adds evidence
-to the `piece_m` long piece of the wall it crosses, and every reading that ends on a piece counts
-against it; a piece whose evidence exceeds its confirmations by `removal_evidence` is gone, and the
+and its hit. A reading that ends outside the walls' bounding box is no evidence: beyond the map's
+outline lies no place the map could hold, and cutting an outer wall would leave it enclosing nothing
+(a sonar without an echo, or a pose gone wrong, sees "through" it). Each crossing (not within
+`end_margin_m` of a wall's ends, where door jambs and the estimate's error make it ambiguous, nor at a
+grazing angle below `min_crossing_sine`) adds evidence to the `piece_m` long piece of the wall it
+crosses, and every reading that ends on a piece counts against it; a piece whose evidence exceeds its confirmations by `removal_evidence` is gone, and the
 wall is cut back to its remaining runs (`remove` of the wall's id, `add` of `<id>~<j>` per run: open
 chains, or boxes `wall_thickness_m` thick when that is given).
 
@@ -210,6 +212,8 @@ class ChangeMonitor:
         self._segment_length = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
         self._first_segment = np.searchsorted(self._segment_wall, np.arange(len(self.walls)))
         self._wall_length = np.array([self._length(w) for w in self.walls])
+        ends = self._wall_segments.reshape(-1, 2)
+        self._bounds_m = (ends.min(axis=0), ends.max(axis=0)) if ends.shape[0] else (np.zeros(2), np.zeros(2))
 
     @staticmethod
     def _length(wall: Wall) -> float:
@@ -238,8 +242,10 @@ class ChangeMonitor:
             self.live_hits = np.append(self.live_hits, 1)
             self.live_range = np.append(self.live_range, r)
         self._keep_live(self.live_life > 0)
-        if longer.any():
-            o, h, r = origins_m[longer], points_m[longer], readings_m[longer]
+        lo, hi = self._bounds_m
+        through = longer & np.all((points_m >= lo) & (points_m <= hi), axis=1)
+        if through.any():
+            o, h, r = origins_m[through], points_m[through], readings_m[through]
             scale = np.clip((r - c.carve_margin_m) / np.where(r > 0, r, 1.0), 0.0, 1.0)
             self._see_through(o, o + (h - o) * scale[:, None])
         if self.readings % c.commit_every == 0:

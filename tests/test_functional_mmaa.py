@@ -112,6 +112,19 @@ def test_a_mapped_wall_the_sensors_see_through_is_cut_back():
     assert "ghost" in monitor.entry()["removed"]
 
 
+def test_an_outer_wall_seen_through_to_beyond_the_map_is_never_cut():
+    """No echo north of the map's north wall (a missing echo, or a pose gone wrong): the readings end
+    beyond the walls' bounding box, so they are no evidence, and the map stays enclosed."""
+    outer = np.array([[0.0, 1.0], [2.0, 1.0]])
+    south = np.array([[0.0, 0.0], [2.0, 0.0]])
+    monitor = ChangeMonitor(MMAAConfig(), [Wall("outer", outer), Wall("south", south)])
+    for k in range(100):
+        feed(monitor, np.array([0.8 + 0.004 * k, 0.5]), math.pi / 2, [], mapped=[outer, south], walls=[south])
+    monitor.commit()
+    assert [op for op in monitor.map_updates()["ops"] if op["op"] == "remove"] == []
+    assert monitor.entry()["removed"] == []
+
+
 def test_points_live_t_readings_and_duplicates_refresh():
     """A new point within 1 cm + 10 % of its range of a live one merges into it (the mean position, its life
     renewed); farther, or nearer the sensor with the same offset, it is a point of its own."""
