@@ -225,12 +225,20 @@ def test_navigate_global_figure_draws_its_json(tmp_path):
 
 
 def test_map_update_figure_draws_its_json(tmp_path):
-    """Shaped as `simrob experiment map-update --json` prints it: one bar per object, its distance in cm."""
+    """Shaped as `simrob experiment map-update --json` prints it: per object its Hausdorff distance and
+    farthest vertex in cm, its IoU in %; per removed wall the share still in the map."""
     runs = [{"job": {"world": "trinity_furniture", "seed": 1},
-             "objects": [{"name": "table", "inserted": "mmaa_0", "distance_m": 0.025, "on_object": 0.6},
-                         {"name": "sofa", "inserted": None}], "stray": ["mmaa_3"], "movers_inserted": {}}]
+             "objects": [{"name": "table", "inserted": "mmaa_0", "distance_m": 0.025, "hausdorff_m": 0.04,
+                          "iou": 0.55, "on_object": 0.6},
+                         {"name": "sofa", "inserted": None}], "stray": ["mmaa_3"], "movers_inserted": {},
+             "removed_walls": []},
+            {"job": {"world": "trinity_dynamic1", "seed": 1}, "objects": [], "stray": [], "movers_inserted": {},
+             "removed_walls": [{"id": "wall_4", "length_m": 0.92, "held_m": 0.23}]}]
     check_png(figures.write("map-update", runs, tmp_path / "map.png"))
     fig = figures.FIGURES["map-update"](runs)
     heights = [p.get_height() for p in fig.axes[0].patches]
-    assert heights[0] == pytest.approx(2.5) and math.isnan(heights[1])
+    assert heights[0] == pytest.approx(4.0) and math.isnan(heights[1])              # Hausdorff
+    assert heights[2] == pytest.approx(2.5) and math.isnan(heights[3])              # farthest vertex
     assert "stray polygons: 1" in fig.axes[0].get_title() and "not inserted: 1" in fig.axes[0].get_title()
+    assert fig.axes[1].patches[0].get_height() == pytest.approx(55.0)
+    assert [p.get_height() for p in fig.axes[2].patches] == [pytest.approx(25.0)]

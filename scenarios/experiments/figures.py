@@ -328,22 +328,38 @@ def navigate_global(results: list[dict]) -> Figure:
 
 @figure_of("map-update")
 def map_update(results: list[dict]) -> Figure:
-    """MMAA: per object of each run, the farthest vertex of its inserted polygon from the true outline."""
-    fig, axes = plotting.figure(1, 1, height_in=2.6)
-    ax = axes[0]
-    labels, values = [], []
+    """MMAA: per object of each run, the Hausdorff distance and the farthest vertex of its inserted polygon
+    from the true outline (cm) and their area overlap (IoU, %); per mapped wall the world lacks, the
+    share of it the map still holds (%)."""
+    fig, axes = plotting.figure(1, 3, height_in=2.8, width_ratios=[3, 2, 1])
+    labels, hausdorff, farthest, iou = [], [], [], []
     for r in results:
         for o in r["objects"]:
             labels.append(f"{o['name']}\n{r['job']['world']} {r['job']['seed']}")
-            values.append(math.nan if o["inserted"] is None else 100 * o["distance_m"])
-    ax.bar(range(len(values)), values, color=plotting.OURS)
-    ax.axhline(3.0, color=plotting.THESIS, linestyle="--", linewidth=1, label="3 cm")
-    ax.set_xticks(range(len(values)), labels, fontsize=6)
-    ax.set_ylabel("inserted polygon to true outline (cm)")
+            missing = o["inserted"] is None
+            hausdorff.append(math.nan if missing else 100 * o["hausdorff_m"])
+            farthest.append(math.nan if missing else 100 * o["distance_m"])
+            iou.append(math.nan if missing else 100 * o["iou"])
+    x = np.arange(len(labels))
+    axes[0].bar(x - 0.2, hausdorff, 0.4, color=plotting.OURS, label="Hausdorff")
+    axes[0].bar(x + 0.2, farthest, 0.4, color=plotting.OURS, alpha=0.5, label="farthest vertex")
+    axes[0].axhline(3.0, color=plotting.THESIS, linestyle="--", linewidth=1, label="3 cm")
+    axes[0].set_xticks(x, labels, fontsize=6)
+    axes[0].set_ylabel("inserted polygon to true outline (cm)")
     movers = sum(len(r["movers_inserted"]) for r in results)
     stray = sum(len(r["stray"]) for r in results)
-    ax.set_title(f"movers ever inserted: {movers}; stray polygons: {stray}; not inserted: "
-                 f"{sum(math.isnan(v) for v in values)}", fontsize=8)
-    ax.legend(fontsize=7)
-    fig.suptitle("Map update (MMAA): unmapped furniture inserted, movers kept out", fontsize=9.5)
+    axes[0].set_title(f"movers ever inserted: {movers}; stray polygons: {stray}; not inserted: "
+                      f"{sum(math.isnan(v) for v in hausdorff)}", fontsize=8)
+    axes[0].legend(fontsize=6)
+    axes[1].bar(x, iou, color=plotting.OURS)
+    axes[1].set_xticks(x, [label.split("\n")[0] for label in labels], fontsize=6)
+    axes[1].set_ylim(0, 100)
+    axes[1].set_ylabel("area overlap, IoU (%)")
+    walls = [(f"{w['id']}\n{r['job']['world']} {r['job']['seed']}", 100 * w["held_m"] / w["length_m"])
+             for r in results for w in r.get("removed_walls", [])]
+    axes[2].bar(range(len(walls)), [v for _, v in walls], color=plotting.OURS)
+    axes[2].set_xticks(range(len(walls)), [n for n, _ in walls], fontsize=6)
+    axes[2].set_ylim(0, 100)
+    axes[2].set_ylabel("removed wall still in the map (%)")
+    fig.suptitle("Map update (MMAA): unmapped furniture inserted, missing walls removed, movers kept out", fontsize=9.5)
     return fig

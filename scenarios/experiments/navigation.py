@@ -3,9 +3,9 @@
 `python -m scenarios.experiments.navigation NAME [--seeds N] [--jobs N] [--particles N] [--ticks N] [--json]`:
 
 * `navigate-static`: ten goals, each from the known start (1.15, 0.68), each its own run; per goal
-  whether it was reached (the estimate within the goal tolerance) with no collision, the true distance
-  to the goal then, the plan's length, the time to reach it, the mean real localization error on the
-  way and the relocalizations (falls back to Wandering). Printed beside the thesis's Tab. 7.8.
+  whether it was reached (the estimate within the goal tolerance minus its margin) with no collision,
+  the true distance to the goal then, the plan's length, the time to reach it, the mean real
+  localization error on the way and the relocalizations (falls back to Wandering). Printed beside the thesis's Tab. 7.8.
 * `navigate-unmapped` (§7.2.2) and `navigate-moving` (§7.2.3): trinity's five goals in one run from
   the known start, in the world of trinity_furniture (furniture the map lacks) or trinity_movers (seven
   people walking); goals reached, collisions, plan requests by reason, map edits, mean real error.
