@@ -53,6 +53,7 @@ class LocalizerConfig:
     filter_margin_frac: float = MCLParams.filter_margin_frac
     tracking_filter: bool = MCLParams.tracking_filter
     tracking_filter_max_sensors: int = MCLParams.tracking_filter_max_sensors
+    tracking_filter_shared: bool = MCLParams.tracking_filter_shared
     search_power: int | None = None
     estimate: str | None = None
     localized_rule: str = "calibrated"
@@ -138,7 +139,8 @@ class LocalizerConfig:
         return MCLParams(self.particles, self.selection_power, self.relocalize_below, self.relocalize_fraction,
                          self.distance_filter, self.filter_above, self.filter_margin_m, self.filter_margin_frac,
                          self.tracking_filter, self.tracking_filter_max_sensors, self.rule(),
-                         self.search_power or 1, self.estimate == "group_mean")
+                         self.search_power or 1, self.estimate == "group_mean",
+                         tracking_filter_shared=self.tracking_filter_shared)
 
     def rule(self) -> LocalizedRule:
         return LocalizedRule(self.localized_probability, self.localized_dispersion_m, self.localized_grouped,

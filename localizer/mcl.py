@@ -27,6 +27,10 @@ departs from it in two places, both measured on the Trinity tour and the dynamic
   the largest disagreements first. With the absolute 95 % a known start on dynamic level 3 never
   reached 95 % (the moved walls hold the true pose near 0.85), the filter never ran and the pose was
   lost within 150 cycles; the cap keeps a wrong pose from explaining most of its sensors away.
+  Each particle drops its own disagreements, so a particle off the pose ignores the readings that
+  contradict it: on PIPCA's corridor a converged cloud then follows the encoders' drift (10 cm after
+  15 m). tracking_filter_shared drops the previous best particle's disagreements for every particle
+  instead, so all are compared on the same readings.
 
 Searching stays literal because sharp weights collapse a uniform cloud onto the first plausible pose
 within a few cycles, and a relative filter lets wrong poses drop the sensors that contradict them.
@@ -57,7 +61,8 @@ class MCLParams:
     re-drawn uniformly. filter_above: particles whose probability (from the previous cycle) exceeds it
     run the distance filter, which drops sensor s when SS_s − SR_s > filter_margin_m + filter_margin_frac · SS_s
     (the real reading much shorter than the map predicts: an unmapped obstacle). selection_power,
-    tracking_filter and tracking_filter_max_sensors shape the tracking mode (module docstring).
+    tracking_filter, tracking_filter_max_sensors and tracking_filter_shared shape the tracking mode (module
+    docstring).
     """
 
     n_particles: int = 500
@@ -73,6 +78,7 @@ class MCLParams:
     rule: LocalizedRule = field(default_factory=LocalizedRule)
     search_power: int = 1               # searching resamples in proportion to sim ** search_power (1: the thesis)
     estimate_mean: bool = False         # the estimate: the best particle (False, the thesis) or group_mean
+    tracking_filter_shared: bool = False  # the tracking filter drops the previous best's sensors for every particle
 
 
 @dataclass
@@ -166,6 +172,8 @@ class ThesisMCL:
                 if over.size:
                     rank = np.argsort(np.argsort(-excess[over], axis=1, kind="stable"), axis=1, kind="stable")
                     disagree[over] &= rank < cap
+            if relative and p.tracking_filter_shared:
+                disagree[...] = disagree[int(np.argmax(prior))]
             np.logical_not(disagree, out=unused)
             used &= unused
         np.logical_not(used, out=unused)

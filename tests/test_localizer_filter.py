@@ -174,6 +174,29 @@ def test_the_tracking_filter_drops_disagreements_both_ways_near_the_best_at_most
     assert set(np.flatnonzero(~used[0])) == set(np.argsort(-gap)[:6])
 
 
+def test_the_shared_tracking_filter_compares_every_particle_on_the_same_sensors():
+    """The readings are exactly the first particle's (the previous best): a particle 30 cm off must score as
+    it does without any filter. Per particle, the tracking filter lets it drop the six sensors that
+    contradict it most, which hides much of the offset (the converged PIPCA cloud then follows the
+    encoders' drift along the corridor, 10 cm at 15 m); shared, it drops only what the best drops."""
+    poses = np.array([[1.15, 0.68, math.pi / 2], [1.16, 0.68, math.pi / 2], [1.45, 0.68, math.pi / 2]])
+    prior = np.array([0.99, 0.985, 0.98])
+    real = MODEL.simulate(poses[:1])[0].copy()
+    unfiltered, _, _ = make_filter(3, 1, distance_filter=False).similarity(real, poses, prior)
+    scores = {}
+    for shared in (False, True):
+        mcl = make_filter(3, 1, tracking_filter_shared=shared)
+        mcl.tracking = True
+        scores[shared], used, _ = mcl.similarity(real, poses, prior)
+    assert unfiltered[0] == 1.0 and unfiltered[0] - unfiltered[2] > 0.05
+    assert scores[False][2] - unfiltered[2] > 0.05   # per particle the offset is partly hidden (0.69 -> 0.78)
+    np.testing.assert_array_equal(scores[True], unfiltered)
+    assert used.all()
+    real[0] -= 0.3                                   # an unmapped obstacle before sensor 0, seen from the best pose
+    _, used, _ = mcl.similarity(real, poses, prior)
+    assert not used[:, 0].any() and used[:, 1:].all()   # dropped for every particle, nothing else
+
+
 @pytest.mark.parametrize("seed", [4])
 def test_distance_filter_lowers_the_error_with_an_unmapped_obstacle(seed):
     box = np.array([[1.05, 0.7], [1.25, 0.7], [1.25, 0.78], [1.05, 0.78]])   # in corridor_c, not on the map

@@ -4,12 +4,13 @@ Contract: the estimate follows the true pose (which only this test reads, throug
 a kidnapped robot is found again, and the run's fingerprint is the same in-process and over Zenoh.
 """
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from bus.inproc import run_scenario
-from scenarios.experiments import run_all
+from scenarios.experiments import jobs_pipca, run_all
 from scenarios.experiments.runner import run_job
 from scenarios.loader import load_scenario
 from tests.conftest import tour_folder
@@ -20,6 +21,19 @@ SETTLE_CYCLES = 20
 
 def errors_of(job):
     return np.array(run_job({**job, "series": True})["series"]["error_m"])
+
+
+def test_pipca_corridor_the_shared_tracking_filter_keeps_the_pose_against_the_encoders_drift():
+    """PIPCA's experiment (known start, 100 particles), the first 16 m of corridor: with each particle's own
+    filter the cloud follows the encoders' drift (measured 10.1 cm mean, seeds 2 / 3: 8.9 / 17.5); every
+    particle compared on the best's readings, 6.0 cm (5.2 / 6.8)."""
+    job = jobs_pipca(SimpleNamespace(seeds=1, ticks=450, impl="thesis"))[0]
+    assert job["params"]["tracking_filter_shared"] is True
+    mean_cm = {}
+    for shared in (True, False):
+        errors = errors_of({**job, "params": {**job["params"], "tracking_filter_shared": shared}})
+        mean_cm[shared] = 100 * errors.mean()
+    assert mean_cm[True] < 7.5 and mean_cm[True] < 0.75 * mean_cm[False], mean_cm
 
 
 @pytest.mark.slow

@@ -42,6 +42,10 @@ PIPCA_DISPERSION_M = 0.10
 #: Particle jitter and likelihood-field width for the PIPCA robot (30 x 50 cm at 0.7 m/s, sonars to 5 m):
 #: the defaults suit the 6 x 8 cm Trinity robot; with them 100 particles lose the pose in the corridor.
 PIPCA_NOISE = {"noise_xy_m": 0.005, "noise_theta_rad": 0.01, "sigma_hit_m": 0.2}
+#: Every particle compared on the readings the previous best keeps: with each particle's own filter the
+#: converged cloud ignores the sensors that would correct it along the corridor and follows the encoders'
+#: drift (10 cm after 15 m; the PIPCA error 9.0 cm, with the shared filter 4.7-5.3 cm on two seeds).
+PIPCA_FILTER = {"tracking_filter_shared": True}
 
 
 def _fmt(v: Any, digits: int = 2) -> str:
@@ -97,7 +101,8 @@ def report_global(results: list[dict]) -> list[str]:
 def jobs_pipca(args) -> list[dict]:
     return [{"set": "pipca", "scenario": "pipca", "seed": s, "ticks": args.ticks, "impl": args.impl,
              "params": {"particles": 100, "init": "known", "table_cell_m": 0.05, "table_n_theta": 180,
-                        "localized_dispersion_m": PIPCA_DISPERSION_M, "group_radius_m": 0.15, **PIPCA_NOISE}}
+                        "localized_dispersion_m": PIPCA_DISPERSION_M, "group_radius_m": 0.15, **PIPCA_NOISE,
+                        **PIPCA_FILTER}}
             for s in range(1, args.seeds + 1)]
 
 
@@ -118,7 +123,9 @@ def _summary_lines(title: str, rows: list[dict], ref: dict) -> list[str]:
 
 
 def report_pipca(results: list[dict]) -> list[str]:
-    return _summary_lines("PIPCA, known start, 100 particles", results, thesis.LOCAL_PIPCA)
+    params = results[0]["job"]["params"] if results else {}
+    return _summary_lines("PIPCA, known start, 100 particles", results, thesis.LOCAL_PIPCA) + \
+        ["  parameters: " + ", ".join(f"{k} = {json.dumps(v)}" for k, v in params.items())]
 
 
 def jobs_relocalize(args) -> list[dict]:
