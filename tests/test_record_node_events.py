@@ -38,31 +38,34 @@ def _grants(transport, keys, ticks) -> None:
         transport.put(keys.grant, Grant(tick, tick * SIM_NS_PER_TICK, (RECORDER,), prev, {}, {}, bytes(32)).encode())
 
 
+SWAP = {"role": "alpha", "impl": "rust:counter", "tick": 150}
+
+
+def _started_recorder():
+    """A recorder role on an in-process hub, writing to an EventSink; the hub, keys, sink, and a transport
+    to speak as the conductor."""
+    hub, keys, sink = InprocHub(), RunKeys("events"), EventSink()
+    RecordNode(keys, hub.transport(), [sink], checkpoints=False).start()
+    return hub, keys, sink, hub.transport()
+
+
 def test_a_swap_announced_after_its_tick_was_persisted_is_written_once_at_its_tick():
-    hub, keys, sink = InprocHub(), RunKeys("late"), EventSink()
-    recorder = RecordNode(keys, hub.transport(), [sink], checkpoints=False)
-    recorder.start()
-    conductor = hub.transport()
-    swap = {"role": "alpha", "impl": "rust:counter", "tick": 150}
+    hub, keys, sink, conductor = _started_recorder()
     _grants(conductor, keys, [149, 150, 151, 152])   # grant 152 persists tick 151: 150 is already written
     hub.loop.drain()
     assert sink.ticks == [149, 150, 151] and sink.events == []
     for _ in range(2):                        # late, and then once more (an announcement may be re-sent)
-        conductor.put(keys.ctl("swapped"), encode_value(swap))
+        conductor.put(keys.ctl("swapped"), encode_value(SWAP))
         hub.loop.drain()
-    assert sink.events == [("swap", 150, 150 * SIM_NS_PER_TICK, swap)]
+    assert sink.events == [("swap", 150, 150 * SIM_NS_PER_TICK, SWAP)]
 
 
 def test_a_swap_announced_before_its_tick_is_written_with_that_tick():
-    hub, keys, sink = InprocHub(), RunKeys("early"), EventSink()
-    recorder = RecordNode(keys, hub.transport(), [sink], checkpoints=False)
-    recorder.start()
-    conductor = hub.transport()
-    swap = {"role": "alpha", "impl": "rust:counter", "tick": 150}
+    hub, keys, sink, conductor = _started_recorder()
     _grants(conductor, keys, [149, 150])
-    conductor.put(keys.ctl("swapped"), encode_value(swap))
+    conductor.put(keys.ctl("swapped"), encode_value(SWAP))
     hub.loop.drain()
     assert sink.events == []                  # held until tick 150 is persisted, before its messages
     conductor.put(keys.grant, Grant(151, 151 * SIM_NS_PER_TICK, (RECORDER,), 150, {}, {}, bytes(32)).encode())
     hub.loop.drain()
-    assert sink.events == [("swap", 150, 150 * SIM_NS_PER_TICK, swap)] and sink.ticks == [149, 150]
+    assert sink.events == [("swap", 150, 150 * SIM_NS_PER_TICK, SWAP)] and sink.ticks == [149, 150]
