@@ -315,9 +315,9 @@ def cmd_router(args) -> int:
     acl = None if args.no_acl else access_control(RunKeys(run_id), list(scenario.role_names),
                                                   cert_names=link is not None)
     config = router_config(args.listen, credentials, acl, own_password(credentials, ROUTER_USER), link)
-    session = zenoh.open(zenoh.Config.from_json5(config))
-    stopping = []
+    stopping = []  # a SIGTERM while the session opens (it serves before open returns) still ends in order
     signal.signal(signal.SIGTERM, lambda *_: stopping.append(True))
+    session = zenoh.open(zenoh.Config.from_json5(config))
     print(f"router for run {run_id} listening on {', '.join(args.listen)}", flush=True)
     try:
         while not stopping:
