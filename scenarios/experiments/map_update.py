@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing
 import sys
 import tempfile
 import tomllib
@@ -38,6 +37,7 @@ from recorder.reader import RunReader
 from recorder.writer import RunWriter
 from scenarios.experiments.navigation import NAV
 from scenarios.experiments.navigation_global import copy_arena
+from scenarios.experiments.pool import run_pool
 from scenarios.loader import load_scenario
 
 SCENARIOS = NAV.parents[1]
@@ -239,12 +239,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.seeds < 1 or args.jobs < 1 or args.ticks < 1:
         parser.error("--seeds, --jobs and --ticks must be at least 1")
     work = jobs(args)
-    results = []
-    with multiprocessing.get_context("spawn").Pool(args.jobs) as pool:
-        for n, result in enumerate(pool.imap(run_job, work), 1):
-            results.append(result)
-            print(f"\r[{'#' * (20 * n // len(work)):<20}] {n}/{len(work)}", end="", file=sys.stderr, flush=True)
-    print(file=sys.stderr)
+    results = run_pool(run_job, work, args.jobs)
     print(json.dumps(results) if args.json else "\n".join(report(results)))
     if args.png is not None:
         from scenarios.experiments.figures import write

@@ -15,13 +15,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import multiprocessing
 import sys
 import tempfile
 import tomllib
 from pathlib import Path
 
 from bus.inproc import run_scenario
+from scenarios.experiments.pool import run_pool
 from scenarios.loader import load_scenario
 
 NAV = Path(__file__).resolve().parents[1] / "trinity" / "scenario.toml"
@@ -189,12 +189,7 @@ def main(argv: list[str] | None = None) -> int:
         world = "trinity_furniture" if args.name == "navigate-unmapped" else "trinity_movers"
         jobs = [{"world": world, "seed": s, "ticks": args.ticks or 6000, "particles": args.particles}
                 for s in range(1, args.seeds + 1)]
-    results = []
-    with multiprocessing.get_context("spawn").Pool(args.jobs) as pool:
-        for n, result in enumerate(pool.imap(work, jobs), 1):
-            results.append(result)
-            print(f"\r[{'#' * (20 * n // len(jobs)):<20}] {n}/{len(jobs)}", end="", file=sys.stderr, flush=True)
-    print(file=sys.stderr)
+    results = run_pool(work, jobs, args.jobs)
     for line in show(results):
         print(line)
     if args.json:

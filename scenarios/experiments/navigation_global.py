@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import multiprocessing
 import sys
 import tempfile
 from pathlib import Path
@@ -25,6 +24,7 @@ import numpy as np
 from bus.inproc import run_scenario
 from recorder.writer import RunWriter
 from scenarios.experiments.navigation import ARENA, GOALS, NAV
+from scenarios.experiments.pool import run_pool
 from scenarios.loader import load_scenario
 from scenarios.metrics import NavigationTrace, navigation_trace
 
@@ -174,12 +174,7 @@ def main(argv: list[str] | None = None) -> int:
     kidnaps = [None] + ([args.kidnap_tick] if args.kidnap_tick else [])
     jobs = [{"seed": s, "ticks": args.ticks, "particles": args.particles, "kidnap_tick": k}
             for k in kidnaps for s in range(1, args.seeds + 1)]
-    results = []
-    with multiprocessing.get_context("spawn").Pool(args.jobs) as pool:
-        for n, result in enumerate(pool.imap(run_job, jobs), 1):
-            results.append(result)
-            print(f"\r[{'#' * (20 * n // len(jobs)):<20}] {n}/{len(jobs)}", end="", file=sys.stderr, flush=True)
-    print(file=sys.stderr)
+    results = run_pool(run_job, jobs, args.jobs)
     if args.json:
         print(json.dumps(results))
     else:
