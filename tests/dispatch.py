@@ -28,7 +28,11 @@ NO_AVX512 = "AVX512_ICL AVX512_SPR X86_V4"
 NO_AVX2_NO_AVX512 = "X86_V3 " + NO_AVX512     # numpy 2.4 groups AVX2 and FMA3 in X86_V3
 LIBM_NO_FMA = "glibc.cpu.hwcaps=-AVX2,-FMA"    # glibc 2.36 spelling; `-AVX2_Usable` changes nothing here
 
-# name -> (environment, the results it must change, the numpy CPU feature it needs to change them)
+# What each known-sensitive result needs from the CPU to change when its kernel is turned off (None: glibc's
+# FMA variants, present on every x86-64 CPU these tests run on).
+NEEDS = {"np.exp float64": "X86_V4", "np.exp float32": "X86_V3", "np.tanh float64": "X86_V3", "math.sin": None}
+
+# name -> (environment, the results it changes where the CPU has what they need, the numpy feature it turns off)
 SETTINGS = {
     "numpy without AVX-512": ({"NPY_DISABLE_CPU_FEATURES": NO_AVX512}, ("np.exp float64",), "X86_V4"),
     "numpy without AVX2/FMA3 and AVX-512": ({"NPY_DISABLE_CPU_FEATURES": NO_AVX2_NO_AVX512},
@@ -74,17 +78,23 @@ def default_shown() -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+def showable_results(name: str) -> list[str]:
+    """The results setting `name` changes on this CPU (those whose kernel the CPU has)."""
+    features = default_shown()["features"]
+    return [result for result in SETTINGS[name][1] if NEEDS[result] is None or features.get(NEEDS[result])]
+
+
 def assert_took_effect(name: str, shown: dict) -> None:
-    """Fail unless the child's `shown` differs from the default's in every result setting `name` must change.
-    A CPU without the feature the setting turns off cannot show it: a failure in CI, a skip elsewhere."""
+    """Fail unless the child's `shown` differs from the default's in every result setting `name` must change
+    on this CPU (a result whose kernel the CPU lacks, np.exp float64 without AVX-512, keeps its bits).
+    A CPU with none of what the setting turns off cannot show it: a skip, naming the missing feature."""
     _env, changed, feature = SETTINGS[name]
     default = default_shown()
-    if feature and not default["features"].get(feature):
-        message = f"{name}: this CPU has no {feature}, so the setting cannot be shown to take effect"
-        if os.environ.get("CI") == "true":
-            pytest.fail(message)
-        pytest.skip(message)
-    same = [result for result in changed if shown["digests"][result] == default["digests"][result]]
+    showable = showable_results(name)
+    if not showable:
+        missing = sorted({NEEDS[result] for result in changed})
+        pytest.skip(f"{name}: this CPU has no {', '.join(missing)}, so the setting cannot be shown to take effect")
+    same = [result for result in showable if shown["digests"][result] == default["digests"][result]]
     assert not same, f"{name}: the setting did not take effect, {', '.join(same)} has the default's bits"
-    if feature:
+    if feature and default["features"].get(feature):
         assert not shown["features"][feature], f"{name}: numpy still dispatches {feature}"

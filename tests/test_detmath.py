@@ -14,7 +14,7 @@ import pytest
 
 from bus import detmath
 from bus.r250 import R250
-from tests.dispatch import REPO, SETTINGS, assert_took_effect, child_env
+from tests.dispatch import REPO, SETTINGS, assert_took_effect, child_env, showable_results
 
 MAX_ULP = 2
 SPECIALS = (0.0, -0.0, 1.0, -1.0, 2.5, -2.5, 5e-324, -5e-324, 2.2250738585072014e-308, 1e-300, -1e-300,
@@ -298,7 +298,9 @@ def test_bits_do_not_depend_on_cpu_dispatch(capsys):
     cos/sin values differ by 1 ulp), so float64 np.sin/np.cos are not CPU-independent either;
     detmath.sin/cos are.
     """
-    results = {"default": probe({}), **{name: probe(env) for name, (env, _, _) in SETTINGS.items()}}
+    showable = [name for name in SETTINGS if showable_results(name)]    # AVX-512 off shows nothing without it
+    assert len(showable) >= 3, showable
+    results = {"default": probe({}), **{name: probe(SETTINGS[name][0]) for name in showable}}
     lines = ["setting                             | numpy dispatch | numpy/libm outputs that differ from default"]
     for name, result in results.items():
         assert result["deterministic"] == results["default"]["deterministic"], name
