@@ -9,6 +9,8 @@ Params of `[roles.vital]` (one of `script` and `path`):
   lines and circular arcs (turn_deg > 0 turns left); each piece lasts a whole number of ticks, its
   speed adjusted so the piece's length is exact. The steering angle is atan(wheelbase / radius)
   (Ackermann) or the wheel speeds v -+ w b / 2 (differential; radius_m = 0 spins in place).
+  `reverse = true` drives a piece backwards: it retraces the forward piece from its end (a straight
+  backs up, an arc keeps its steering and turns the other way).
 * `cyclic = false` — repeat the script forever when true; otherwise the robot stops at its end.
 
 It reads nothing and writes `command` (the world's `vital/command` format, see world.participant)
@@ -26,7 +28,7 @@ from scenarios.robot import RobotConfig, Fields, robot_config
 
 _PARAMS = {"script", "path", "speed_mps", "cyclic"}
 _SCRIPT_FIELDS = {"for_s", "speed_mps", "steer_rad", "steer_deg", "left_mps", "right_mps", "stop"}
-_PATH_FIELDS = {"straight_m", "turn_deg", "radius_m"}
+_PATH_FIELDS = {"straight_m", "turn_deg", "radius_m", "reverse"}
 
 
 def _command_of(file: str, field: str, item: Mapping[str, Any], robot: RobotConfig) -> dict[str, Any]:
@@ -73,8 +75,11 @@ def path_pieces(file: str, path: Any, speed_mps: float, dt_s: float, robot: Robo
                                     f"use radius_m >= {robot.wheelbase_m / math.tan(robot.max_steer_rad):.4f}")
             length = abs(angle) * radius if radius > 0 else abs(angle) * robot.axle_m / 2
             yaw = math.copysign(1.0, angle)
+        reverse = item.get("reverse", False)
+        if not isinstance(reverse, bool):
+            raise ScenarioError(file, f"{field}.reverse", f"{reverse!r} is not true/false", "write reverse = true")
         n = max(1, round(length / (speed_mps * dt_s)))
-        v = length / (n * dt_s)
+        v = length / (n * dt_s) * (-1.0 if reverse else 1.0)
         if robot.kind == "ackermann":
             steer = 0.0 if yaw == 0.0 else yaw * detmath.atan2(robot.wheelbase_m, radius)
             command = {"op": "drive", "speed_mps": v, "steer_rad": steer}

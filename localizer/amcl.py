@@ -12,8 +12,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from bus import detmath
+from localizer.alias import half_turn
 from localizer.cone import ConeModel
-from localizer.estimate import RuleTracker
+from localizer.estimate import RuleTracker, second_mode
 from localizer.likelihood import DistanceField
 from localizer.mcl import Update
 from localizer.motion import Kinematics, move, wrap
@@ -43,6 +44,7 @@ class AMCL:
         self.w_slow = 0.0
         self.w_fast = 0.0
         self.match_fast = 1.0             # the estimate's similarity, smoothed with alpha_fast (recovery)
+        self.alias = None                 # a localizer.alias.AliasGuard on a half-turn aliased floor
         self.bounds_m = plan.bounds_m
         self.cone = self._cone(model)
         layout = model.layout
@@ -172,10 +174,16 @@ class AMCL:
         self.w_fast = w_avg if self.w_fast == 0.0 else self.w_fast + c.alpha_fast * (w_avg - self.w_fast)
         self.particles[:, 3] = weights
         pose, spread, grouped = self.estimate()
+        if self.alias is not None and self.alias.update(readings_m, pose, self.tracker.travel_m):
+            self.particles[:, :3] = half_turn(self.particles[:, :3], self.alias.centre)
+            pose = half_turn(pose[None, :], self.alias.centre)[0]
         probability = self.thesis_similarity(readings_m, pose)
         if c.localized_rule == "calibrated":
             # one pose's similarity scatters about the calibrated mean; its smoothed value is what the rule judges
-            self.tracker.update(self.match_fast + c.alpha_fast * (probability - self.match_fast), spread, grouped)
+            smoothed = self.match_fast + c.alpha_fast * (probability - self.match_fast)
+            second = 0.0 if self.tracker.rule.second_mode >= 1.0 else \
+                second_mode(self.particles[:, :2], weights, pose[:2], c.group_radius_m)
+            self.tracker.update(smoothed, spread, grouped, smoothed, second, self.alias is None or self.alias.clear)
         else:
             self.tracker.update(probability, spread, grouped)
         p_random = max(0.0, 1.0 - self.w_fast / self.w_slow) if self.w_slow > 0 else 0.0

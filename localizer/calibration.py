@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from bus import detmath
+from localizer.alias import half_turn_aliased
 from localizer.sensor_model import SensorModel
 
 TWO_PI = 2.0 * np.pi
@@ -25,7 +26,8 @@ OFFSETS_M = 0.005 * 2.0 ** np.arange(9)
 @dataclass(frozen=True)
 class Calibration:
     """What the sensors score at the true pose on this map: similarity mean, std and quantiles (q01: 1 %,
-    q05: 5 %), the resolution in metres, and how many poses were measured."""
+    q05: 5 %), the resolution in metres, how many poses were measured, and the share of them whose half-turned
+    pose scores like a true pose (localizer.alias)."""
 
     mean: float
     std: float
@@ -33,6 +35,7 @@ class Calibration:
     q05: float
     resolution_m: float
     n_poses: int
+    half_turn_alike: float = 0.0
 
 
 def similarity(readings_m: np.ndarray, simulated_m: np.ndarray, span2: np.ndarray) -> np.ndarray:
@@ -72,4 +75,5 @@ def calibrate(model: SensorModel, free: Any, inside: Any, rng: Any, n_poses: int
             resolution = previous_delta + (delta - previous_delta) * (std - previous_drop) / (drop - previous_drop)
             break
         previous_delta, previous_drop = float(delta), drop
-    return Calibration(mean, std, q01, q05, resolution, n_poses)
+    alike = half_turn_aliased(model, inside, poses, readings, q05, span2)
+    return Calibration(mean, std, q01, q05, resolution, n_poses, alike)

@@ -53,7 +53,7 @@ class LocalizerConfig:
     filter_margin_frac: float = MCLParams.filter_margin_frac
     tracking_filter: bool = MCLParams.tracking_filter
     tracking_filter_max_sensors: int = MCLParams.tracking_filter_max_sensors
-    tracking_filter_shared: bool = MCLParams.tracking_filter_shared
+    tracking_filter_shared: bool | None = None   # calibrated rule: true, thesis: false (MCLParams)
     search_power: int | None = None
     estimate: str | None = None
     localized_rule: str = "calibrated"
@@ -90,6 +90,9 @@ class LocalizerConfig:
     recovery: str = "augmented"           # "augmented": w_slow / w_fast of the readings' mean likelihood
     recovery_fraction: float | None = None   # the share re-drawn per cycle while the readings contradict the estimate
     localized_travel_m: float | None = None
+    localized_match: float | None = None       # the readings' smoothed similarity at the estimate must exceed it
+    localized_second_mode: float | None = None  # a cluster away from the group must weigh less than this share
+    half_turn_guard: bool = True                # calibrated rule: weigh the estimate against its half turn (aliased floors)
     cone_beams: int = 5
     likelihood_beams: int | None = None
 
@@ -119,7 +122,9 @@ class LocalizerConfig:
                        "relocalize_below": MCLParams.relocalize_below,
                        "search_power": MCLParams.search_power, "estimate": "best",
                        "noise_xy_m": Kinematics.noise_xy_m, "localized_travel_m": 0.0, "likelihood_beams": 0,
-                       "min_particles": MIN_PARTICLES, "recovery_fraction": 0.0}
+                       "min_particles": MIN_PARTICLES, "recovery_fraction": 0.0,
+                       "localized_match": 0.0, "localized_second_mode": 1.0,
+                       "tracking_filter_shared": MCLParams.tracking_filter_shared}
         turn_error = robot.steer_encoder_error_rel if robot.kind == "ackermann" else robot.encoder_error_rel
         derived.update(noise_distance=robot.encoder_error_rel, noise_turn=turn_error,
                        table_cell_m=self.table_cell(bounds_m),
@@ -140,11 +145,14 @@ class LocalizerConfig:
                          self.distance_filter, self.filter_above, self.filter_margin_m, self.filter_margin_frac,
                          self.tracking_filter, self.tracking_filter_max_sensors, self.rule(),
                          self.search_power or 1, self.estimate == "group_mean",
-                         tracking_filter_shared=self.tracking_filter_shared)
+                         tracking_filter_shared=bool(self.tracking_filter_shared),
+                         match_alpha=self.alpha_fast if self.localized_match else 0.0)
 
     def rule(self) -> LocalizedRule:
         return LocalizedRule(self.localized_probability, self.localized_dispersion_m, self.localized_grouped,
-                             self.localized_cycles, self.group_similarity, self.group_radius_m)
+                             self.localized_cycles, self.group_similarity, self.group_radius_m,
+                             self.localized_match or 0.0,
+                             1.0 if self.localized_second_mode is None else self.localized_second_mode)
 
     def kinematics(self, robot: Any) -> Kinematics:
         return Kinematics(robot.kind, wheelbase_m=robot.wheelbase_m, track_m=robot.axle_m, rear_axle_x_m=0.0,
@@ -163,6 +171,11 @@ GROUP_RADIUS_PER_RESOLUTION = 3.0
 PROBABILITY_STDS = 1.0
 #: the smallest table cell the default picks; finer costs memory without changing a sonar's reading
 TABLE_CELL_MIN_M = 0.01
+
+
+#: the calibrated rule: no 'localized' while a cluster two group radii or more from the estimate holds this share of
+#: the weight (a cloud split between two alike places)
+SECOND_MODE_MAX = 0.02
 
 
 #: AMCL's KLD minimum: the thesis's rule 100; the calibrated one a quarter of the maximum (a cloud shrunk to 100
@@ -212,6 +225,7 @@ def calibrated_search(calibration: Any) -> dict[str, Any]:
     power = 1 if c.std <= 0 else int(min(SEARCH_POWER_MAX, max(1, round(SEARCH_STDS * c.mean / c.std))))
     return {"search_power": power, "estimate": "group_mean", "noise_xy_m": calibrated_jitter(c),
             "localized_travel_m": max(LOCALIZED_TRAVEL_MIN_M, LOCALIZED_TRAVEL_RESOLUTIONS * c.resolution_m),
+            "tracking_filter_shared": True,
             "likelihood_beams": LIKELIHOOD_BEAMS, "recovery_fraction": RECOVERY_FRACTION}
 
 
@@ -221,6 +235,7 @@ def calibrated_rule(calibration: Any) -> dict[str, float]:
     within one resolution of the best; the dispersion limit a third of the resolution."""
     c = calibration
     return {"localized_probability": c.mean - PROBABILITY_STDS * c.std, "relocalize_below": c.q01, "group_similarity": c.mean,
+            "localized_match": c.mean - PROBABILITY_STDS * c.std, "localized_second_mode": SECOND_MODE_MAX,
             "group_radius_m": GROUP_RADIUS_PER_RESOLUTION * c.resolution_m, "localized_dispersion_m": min(DISPERSION_MAX_M, max(DISPERSION_PER_RESOLUTION * c.resolution_m,
                                                                    DISPERSION_PER_JITTER * calibrated_jitter(c)))}
 
@@ -244,9 +259,11 @@ def table_cell_for(bounds_m: tuple, n_theta: int, memory_mb: float) -> float:
 
 _FRACTIONS = {"init_probability", "relocalize_below", "relocalize_fraction", "filter_above", "localized_probability",
               "localized_grouped", "group_similarity", "z_hit", "z_rand", "kld_err", "alpha_slow", "alpha_fast", "recovery_fraction",
-              "noise_distance", "noise_turn", "filter_margin_frac"}
+              "noise_distance", "noise_turn", "filter_margin_frac", "localized_match", "localized_second_mode"}
 _CHOICES = {"init": INITS, "model": MODELS, "likelihood": ("beam", "field", "cone"), "recovery": ("augmented", "none"), "localized_rule": RULES,
             "estimate": ESTIMATES}
+#: true/false parameters whose default is derived (None)
+_BOOLEANS = {"tracking_filter_shared"}
 #: integer parameters whose default is derived (None)
 _INTEGERS = {"search_power", "particles", "cone_beams", "likelihood_beams", "min_particles"}
 
@@ -269,7 +286,7 @@ def parse_config(file: str, params: Mapping[str, Any], impl: str = "thesis") -> 
                     not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)):
                 raise ScenarioError(file, field, f"expected [x_m, y_m, theta_rad], got {value!r}", "write three numbers")
             value = tuple(float(v) for v in value)
-        elif isinstance(default, bool):
+        elif isinstance(default, bool) or key in _BOOLEANS:
             if not isinstance(value, bool):
                 raise ScenarioError(file, field, f"expected true or false, got {value!r}", f"write {key} = true")
         elif isinstance(default, int) or key in _INTEGERS:

@@ -19,9 +19,13 @@ class LocalizedRule:
     cycles: int = 10
     group_similarity: float = 0.95
     group_radius_m: float = 0.05
+    match: float = 0.0          # the readings' smoothed similarity at the estimate must exceed it (0: not judged)
+    second_mode: float = 1.0    # the heaviest cluster away from the group must weigh less (1: not judged)
 
-    def holds(self, probability: float, dispersion_m: float, grouped: float) -> bool:
-        return probability > self.probability and dispersion_m < self.dispersion_m and grouped >= self.grouped
+    def holds(self, probability: float, dispersion_m: float, grouped: float, match: float = 1.0,
+              second: float = 0.0) -> bool:
+        return (probability > self.probability and dispersion_m < self.dispersion_m and grouped >= self.grouped
+                and (self.match <= 0.0 or match > self.match) and (self.second_mode >= 1.0 or second < self.second_mode))
 
 
 def dispersion(xy: np.ndarray, similarity: np.ndarray, best: int, rule: LocalizedRule) -> tuple[float, float]:
@@ -48,6 +52,22 @@ def dispersion_about(xy: np.ndarray, similarity: np.ndarray, centre: np.ndarray,
     return spread, grouped
 
 
+def second_mode(xy: np.ndarray, weight: np.ndarray, centre: np.ndarray, radius_m: float) -> float:
+    """(N, 2) positions, (N,) weights >= 0, the estimate (2,), the group radius -> the share of the total weight in
+    the heaviest 2 x 2 block of radius_m cells among the particles farther than 2 radius_m from the centre: a
+    second cluster the cloud has not given up (0 when there is none)."""
+    far = (xy[:, 0] - centre[0]) ** 2 + (xy[:, 1] - centre[1]) ** 2 > 4.0 * radius_m * radius_m
+    total = float(weight.sum())
+    if not far.any() or not total > 0:
+        return 0.0
+    cells = np.floor(xy[far] / radius_m).astype(np.int64)
+    cells -= cells.min(axis=0)
+    nx, ny = int(cells[:, 0].max()) + 2, int(cells[:, 1].max()) + 2
+    grid = np.bincount(cells[:, 0] * ny + cells[:, 1], weights=weight[far], minlength=nx * ny).reshape(nx, ny)
+    blocks = grid[:-1, :-1] + grid[1:, :-1] + grid[:-1, 1:] + grid[1:, 1:]
+    return float(blocks.max()) / total
+
+
 class RuleTracker:
     """Counts the cycles in a row the localized rule has held; 'localized' also needs travel_m >= min_travel_m
     (the distance the robot has driven, kept up by the localizer role)."""
@@ -58,8 +78,11 @@ class RuleTracker:
         self.min_travel_m = float(min_travel_m)
         self.travel_m = 0.0
 
-    def update(self, probability: float, dispersion_m: float, grouped: float) -> bool:
-        self.streak = self.streak + 1 if self.rule.holds(probability, dispersion_m, grouped) else 0
+    def update(self, probability: float, dispersion_m: float, grouped: float, match: float = 1.0,
+               second: float = 0.0, clear: bool = True) -> bool:
+        """One cycle; `clear`: no alias of the estimate explains the readings as well (localizer.alias)."""
+        held = clear and self.rule.holds(probability, dispersion_m, grouped, match, second)
+        self.streak = self.streak + 1 if held else 0
         return self.localized
 
     @property

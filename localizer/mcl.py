@@ -45,7 +45,8 @@ import numpy as np
 
 from bus import detmath
 
-from localizer.estimate import LocalizedRule, RuleTracker, dispersion, dispersion_about
+from localizer.alias import half_turn
+from localizer.estimate import LocalizedRule, RuleTracker, dispersion, dispersion_about, second_mode
 from localizer.motion import Kinematics, move, wrap
 from localizer.sensor_model import Scratch, SensorModel, sensor_origins
 from maps.polygon_map import FreeGrid
@@ -79,6 +80,8 @@ class MCLParams:
     search_power: int = 1               # searching resamples in proportion to sim ** search_power (1: the thesis)
     estimate_mean: bool = False         # the estimate: the best particle (False, the thesis) or group_mean
     tracking_filter_shared: bool = False  # the tracking filter drops the previous best's sensors for every particle
+    match_alpha: float = 0.0            # > 0: the readings' similarity at the estimate, on every sensor, smoothed with it,
+    #                                     is judged by the rule and re-draws below relocalize_below (0: the thesis)
 
 
 @dataclass
@@ -111,6 +114,8 @@ class ThesisMCL:
         self.particles = np.zeros((params.n_particles, 4))
         self.tracker = RuleTracker(params.rule)
         self.tracking = False            # the resampling mode (module docstring)
+        self.match_fast = 1.0            # the readings' smoothed similarity at the estimate (match_alpha > 0)
+        self.alias = None                # a localizer.alias.AliasGuard on a half-turn aliased floor
         layout = model.layout
         self._span2 = (layout.max_m - layout.min_m) ** 2
         self._scratch = Scratch()        # the similarity's work arrays, kept between updates
@@ -125,12 +130,14 @@ class ThesisMCL:
                                           wrap(theta_rad + theta_std_rad * noise[2]), np.full(n, probability)])
         self.tracker.streak = 0
         self.tracking = True
+        self.match_fast = 1.0
 
     def init_uniform(self, within: np.ndarray | None = None) -> None:
         """Particles uniform over the free space (or over the free cells flagged in `within`, flat bool)."""
         self.particles = self._uniform(self.params.n_particles, within)
         self.tracker.streak = 0
         self.tracking = False
+        self.match_fast = 1.0
 
     def _uniform(self, n: int, within: np.ndarray | None = None) -> np.ndarray:
         xy = self.free.sample(self.rng, n, within)
@@ -149,12 +156,14 @@ class ThesisMCL:
         simulated = self.model.simulate(poses)
         usable = np.isfinite(readings_m)
         real = np.where(usable, readings_m, 0.0)
+        relative = p.distance_filter and p.tracking_filter and self.tracking
+        selected = prior > p.filter_above * (prior.max() if relative else 1.0) if p.distance_filter else None
+        if usable.all() and (selected is None or not selected.any()):
+            return self._similarity_all_used(real, poses, simulated)
         used = np.broadcast_to(usable, simulated.shape).copy()
         work, shape = self._scratch, simulated.shape
         unused = work.get("unused", shape, np.bool_)
         if p.distance_filter:
-            relative = p.tracking_filter and self.tracking
-            selected = prior > p.filter_above * (prior.max() if relative else 1.0)
             excess, margin = work.get("excess", shape, np.float64), work.get("margin", shape, np.float64)
             np.subtract(simulated, real[None, :], out=excess)          # the gap SS - SR
             if relative:
@@ -188,6 +197,19 @@ class ThesisMCL:
         ok = (w_max > 0) & self.inside.is_free(poses[:, :2])
         sim = np.where(ok, 1.0 - w / np.where(w_max > 0, w_max, 1.0), 0.0)
         return np.clip(sim, 0.0, 1.0), used, simulated
+
+    def _similarity_all_used(self, real: np.ndarray, poses: np.ndarray, simulated: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`similarity` when every particle uses every sensor (all readings finite, no particle filtered):
+        the same numbers without the masks; W_max is one row's sum, the same for every particle."""
+        diff = np.subtract(real[None, :], simulated)
+        np.multiply(diff, diff, out=diff)
+        w = np.sqrt(diff.sum(axis=1))
+        w_max = float(np.sqrt(self._span2[None, :].sum(axis=1))[0])
+        used = np.ones(simulated.shape, dtype=np.bool_)
+        if not w_max > 0:
+            return np.zeros(poses.shape[0]), used, simulated
+        sim = np.where(self.inside.is_free(poses[:, :2]), 1.0 - w / w_max, 0.0)
+        return np.clip(sim, 0.0, 1.0, out=sim), used, simulated
 
     def resample(self, sim: np.ndarray) -> np.ndarray:
         """Roulette selection on the accumulated weight, sim or (tracking) sim ** selection_power (thesis:
@@ -224,6 +246,13 @@ class ThesisMCL:
             best_pose = group_mean(particles, p.rule.group_radius_m, p.selection_power)
         filtered = np.flatnonzero(np.isfinite(readings_m) & ~used_best)
         relocalized = best_probability < p.relocalize_below
+        if self.alias is not None and self.alias.update(readings_m, best_pose, self.tracker.travel_m):
+            particles[:, :3] = half_turn(particles[:, :3], self.alias.centre)
+            best_pose = half_turn(best_pose[None, :], self.alias.centre)[0]
+        if p.match_alpha > 0:
+            # the best particle is scored on the readings its distance filter kept; every reading judges the estimate
+            self.match_fast += p.match_alpha * (self.match(readings_m, best_pose) - self.match_fast)
+            relocalized = relocalized or self.match_fast < p.relocalize_below
         if relocalized:
             k = int(round(p.relocalize_fraction * particles.shape[0]))
             if k:
@@ -233,7 +262,10 @@ class ThesisMCL:
             spread, grouped = dispersion_about(particles[:, :2], particles[:, 3], best_pose[:2], p.rule)
         else:
             spread, grouped = dispersion(particles[:, :2], particles[:, 3], 0, p.rule)
-        self.tracker.update(best_probability, spread, grouped)
+        second = 0.0 if p.rule.second_mode >= 1.0 else \
+            second_mode(particles[:, :2], np.ones(particles.shape[0]), best_pose[:2], p.rule.group_radius_m)
+        self.tracker.update(best_probability, spread, grouped, self.match_fast, second,
+                            self.alias is None or self.alias.clear)
         self.tracking = not relocalized and (self.tracking or self.tracker.localized)
         ox, oy = sensor_origins(best_pose[None, :], self.model.layout)
         angle = best_pose[2] + self.model.layout.yaw_rad[filtered]
@@ -244,18 +276,29 @@ class ThesisMCL:
         return Update(best_pose, best_probability, spread, grouped, relocalized, filtered.astype(np.int64),
                       hits, points.reshape(-1, 2), longer)
 
+    def match(self, readings_m: np.ndarray, pose: np.ndarray) -> float:
+        """The thesis's similarity of (S,) readings (NaN unusable) at one pose (3,), on every usable sensor."""
+        usable = np.isfinite(readings_m)
+        diff = np.where(usable, readings_m - self.model.simulate(pose[None, :])[0], 0.0)
+        w_max = float(np.sqrt(np.where(usable, self._span2, 0.0).sum()))
+        return 0.0 if w_max == 0 else max(0.0, 1.0 - float(np.sqrt((diff * diff).sum())) / w_max)
+
     def replace_map(self, model: SensorModel, plan: Any) -> None:
         """Use an updated map from now on (functional/map_updates)."""
         self.model, self.free, self.inside = model, plan.free_grid, plan.inside_grid
 
     # --- checkpoint ---------------------------------------------------------------------------
     def state(self) -> dict:
-        return {"particles": self.particles.copy(), "streak": int(self.tracker.streak), "tracking": self.tracking}
+        state = {"particles": self.particles.copy(), "streak": int(self.tracker.streak), "tracking": self.tracking}
+        if self.params.match_alpha > 0:
+            state["match_fast"] = self.match_fast
+        return state
 
     def restore(self, state: Mapping[str, Any]) -> None:
         self.particles = np.array(state["particles"], dtype=np.float64).reshape(-1, 4)
         self.tracker.streak = int(state["streak"])
         self.tracking = bool(state["tracking"])
+        self.match_fast = float(state.get("match_fast", 1.0))
 
 
 def group_mean(particles: np.ndarray, radius_m: float, power: int) -> np.ndarray:

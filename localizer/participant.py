@@ -8,6 +8,7 @@ import numpy as np
 
 from bus.errors import ScenarioError
 from bus.participant import Context, Participant, Snapshot
+from localizer.alias import ALIAS_SHARE, AliasGuard
 from localizer.calibration import calibrate
 from localizer.config import LocalizerConfig, check_table, parse_config, sensor_layout
 from localizer.estimate import decimate, estimate_entry
@@ -123,6 +124,10 @@ class Localizer(Participant):
         free = self.base_plan.free_grid
         self.config = given.resolved(self.robot, bounds, self.calibration, free.free_index.size * free.cell_m ** 2)
         self.filter = self._make_filter(self.base_plan, model)
+        if self.config.half_turn_guard and self.calibration is not None and \
+                self.config.localized_rule == "calibrated" and self.calibration.half_turn_alike >= ALIAS_SHARE:
+            self.filter.alias = AliasGuard(model, self.base_plan.inside_grid, self.config.search_power,
+                                           self.config.group_radius_m)
         self.travel_m = 0.0
         self.filter.tracker.min_travel_m = 0.0 if self.config.init == "known" else float(self.config.localized_travel_m)
         self._initialise()
@@ -176,6 +181,8 @@ class Localizer(Participant):
         self.map_version, self.map_ops = entry["version"], list(entry["ops"])
         model = self._model(plan, self.map_ops)
         self.filter.replace_map(model, plan)
+        if self.filter.alias is not None:
+            self.filter.alias.model = model
 
     def _encoders(self, entry: Any) -> dict | None:
         if entry is None:
@@ -255,7 +262,8 @@ class Localizer(Participant):
         last = None if self.last is None else {k: (np.asarray(v) if k in arrays else v) for k, v in self.last.items()}
         return {"impl": self.config.impl, "filter": self.filter.state(), "rng": self.rng.state(),
                 "dropped": self.dropped, "map_version": self.map_version, "map_ops": self.map_ops, "last": last,
-                "travel_m": self.travel_m}
+                "travel_m": self.travel_m,
+                **({"alias": self.filter.alias.state()} if self.filter.alias is not None else {})}
 
     def restore(self, state: dict[str, Any]) -> None:
         self.rng.restore(state["rng"])
@@ -268,6 +276,8 @@ class Localizer(Participant):
         self.last = None if last is None else dict(last)
         if state.get("impl") == self.config.impl:
             self.filter.restore(state["filter"])
+            if self.filter.alias is not None and state.get("alias") is not None:
+                self.filter.alias.restore(state["alias"])
         elif self.last is not None:
             x, y, theta = (float(v) for v in self.last["pose"])
             self.filter.init_known(x, y, theta, self.config.init_pos_std_m, self.config.init_theta_std_rad,

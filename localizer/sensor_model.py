@@ -82,6 +82,20 @@ def sensor_origins(poses: np.ndarray, layout: SensorLayout) -> tuple[np.ndarray,
     return ox, oy
 
 
+def sensor_origins_by_sensor(poses: np.ndarray, layout: SensorLayout) -> tuple[np.ndarray, np.ndarray]:
+    """`sensor_origins` transposed: (N, 3) poses -> sensor origins x, y of shape (S, N) in metres (the same
+    numbers, sensor-major, so the passes over them run along the particles)."""
+    s, c = detmath.sincos(np.ascontiguousarray(poses[:, 2]))
+    lx, ly = layout.x_m[:, None], layout.y_m[:, None]
+    ox = np.multiply(c, lx)
+    np.add(poses[None, :, 0], ox, out=ox)          # (x + c lx) - s ly, in sensor_origins' order
+    ox -= s * ly
+    oy = np.multiply(s, lx)
+    np.add(poses[None, :, 1], oy, out=oy)          # (y + s lx) + c ly
+    oy += c * ly
+    return ox, oy
+
+
 def cast_segments(ox: np.ndarray, oy: np.ndarray, angle_rad: np.ndarray, segments_m: np.ndarray,
                   max_m: float, chunk: int = 1 << 21) -> np.ndarray:
     """Exact ray–segment cast: rays (R,) from (ox, oy) at angle_rad -> (R,) distance to the first wall,
@@ -106,6 +120,9 @@ def cast_segments(ox: np.ndarray, oy: np.ndarray, angle_rad: np.ndarray, segment
         t = np.where(hit, t, np.inf)
         out[a:b] = np.minimum(t.min(axis=1), max_m)
     return out
+
+
+_FLOAT_MOD_LIMIT_RAD = 1e6   # ray angles below this many radians take RangeTable's float mod
 
 
 class RangeTable:
@@ -201,14 +218,70 @@ class RangeTable:
         np.multiply(angle_rad, self.n_theta / TWO_PI, out=k_float)
         np.add(k_float, 0.5, out=k_float)
         np.floor(k_float, out=k_float)
-        index[...] = k_float
-        np.remainder(index, self.n_theta, out=index)
+        if k_float.size and np.maximum.reduce(np.abs(angle_rad), axis=None) < _FLOAT_MOD_LIMIT_RAD:
+            self._mod_float(k_float, scratch.get("turns", shape, np.float64))
+            index[...] = k_float
+        else:
+            index[...] = k_float
+            np.remainder(index, self.n_theta, out=index)
         np.add(index, cell[:, ray_sensor], out=index)
         mm, out = scratch.get("mm", shape, np.uint16), scratch.get("distance_m", shape, np.float64)
         np.take(self._flat, index, out=mm)
         np.divide(mm, MM_PER_M, out=out)
         if not everywhere:
             np.copyto(out, 0.0, where=~inside[:, ray_sensor])
+        return out
+
+
+    def _mod_float(self, k_float: np.ndarray, turns: np.ndarray) -> None:
+        """k_float (integer-valued) -> k mod n_theta in place, in float64 (faster than an int64 remainder):
+        floor(k / n) is exact while |k| is far below 2**52 / n, which _FLOAT_MOD_LIMIT_RAD keeps it."""
+        np.divide(k_float, self.n_theta, out=turns)
+        np.floor(turns, out=turns)
+        np.multiply(turns, self.n_theta, out=turns)
+        np.subtract(k_float, turns, out=k_float)
+
+    def shortest_sensors(self, ox: np.ndarray, oy: np.ndarray, theta_rad: np.ndarray, offset_rad: np.ndarray,
+                         scratch: "Scratch") -> np.ndarray:
+        """Sensor origins (S, N) (sensor-major), headings (N,) and every sensor's ray offsets (S, K) -> (N, S)
+        the shortest ray of each sensor in metres (0 for origins off the table): the bits of `lookup_sensors`
+        at the angles theta + offset followed by the minimum over each sensor's rays (the millimetres'
+        minimum is taken before the division, which is monotonic, so it is the same number). The work
+        arrays are (S, K, N), particles innermost, so every pass runs over contiguous memory. A new array."""
+        ix = np.floor((ox - self.origin_m[0]) / self.cell_m).astype(np.int64)
+        iy = np.floor((oy - self.origin_m[1]) / self.cell_m).astype(np.int64)
+        everywhere = bool(ix.size == 0 or (np.minimum.reduce(ix, axis=None) >= 0 and np.maximum.reduce(ix, axis=None) < self.nx
+                                           and np.minimum.reduce(iy, axis=None) >= 0 and np.maximum.reduce(iy, axis=None) < self.ny))
+        if not everywhere:
+            inside = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny)
+            ix, iy = np.where(inside, ix, 0), np.where(inside, iy, 0)
+        cell = ix * self.ny
+        cell += iy
+        cell *= self.n_theta
+        (s, k), n = offset_rad.shape, theta_rad.shape[0]
+        shape = (s, k, n)
+        k_float, turns = scratch.get("k_float", shape, np.float64), scratch.get("turns", shape, np.float64)
+        index = scratch.get("index", shape, np.int64)
+        np.add(offset_rad[:, :, None], theta_rad[None, None, :], out=k_float)   # the ray angles theta + offset
+        np.multiply(k_float, self.n_theta / TWO_PI, out=k_float)
+        np.add(k_float, 0.5, out=k_float)
+        np.floor(k_float, out=k_float)
+        if n and np.maximum.reduce(np.abs(theta_rad)) + np.abs(offset_rad).max() < _FLOAT_MOD_LIMIT_RAD:
+            self._mod_float(k_float, turns)
+            index[...] = k_float
+        else:
+            index[...] = k_float
+            np.remainder(index, self.n_theta, out=index)
+        np.add(index, cell[:, None, :], out=index)
+        mm = scratch.get("mm", shape, np.uint16)
+        np.take(self._flat, index, out=mm)
+        shortest = np.minimum(mm[:, 0], mm[:, 1]) if k > 1 else mm[:, 0].copy()
+        for j in range(2, k):
+            np.minimum(shortest, mm[:, j], out=shortest)
+        out = np.empty((n, s))
+        np.divide(shortest.T, MM_PER_M, out=out)
+        if not everywhere:
+            np.copyto(out, 0.0, where=~inside.T)
         return out
 
 
@@ -298,6 +371,15 @@ class SensorModel:
             np.minimum(out, extra.reshape(rx.shape), out=out)
         return np.minimum(out, self._ray_max[None, :], out=out)
 
+    def _table_shortest(self, poses: np.ndarray) -> np.ndarray:
+        """`_shortest(_ray_lengths(poses))` for a table model with equal ray counts and no extra walls, the
+        minimum over each sensor's rays taken on the table's millimetres (the same numbers). A new array."""
+        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+        ox, oy = sensor_origins_by_sensor(poses, self.layout)
+        offsets = self._ray_offset.reshape(self.layout.n_sensors, self._rays_each)
+        out = self.table.shortest_sensors(ox, oy, np.ascontiguousarray(poses[:, 2]), offsets, self._scratch)
+        return np.minimum(out, self.layout.max_m[None, :], out=out)
+
     def _shortest(self, rays: np.ndarray) -> np.ndarray:
         """(N, R) ray lengths -> (N, S) the shortest of each sensor's rays (a new array). With equal ray
         counts, a running np.minimum over strided views: the same values as np.minimum.reduceat, faster."""
@@ -312,7 +394,10 @@ class SensorModel:
 
     def simulate(self, poses: np.ndarray) -> np.ndarray:
         """(N, 3) poses -> (N, S) simulated readings in metres: min over each sensor's rays, in [min_m, max_m]."""
-        readings = self._shortest(self._ray_lengths(poses))
+        if self.table is not None and self._rays_each is not None and not self.extra_segments_m.shape[0]:
+            readings = self._table_shortest(poses)
+        else:
+            readings = self._shortest(self._ray_lengths(poses))
         return np.clip(readings, self.layout.min_m[None, :], self.layout.max_m[None, :], out=readings)
 
     def sense(self, poses: np.ndarray, rng) -> np.ndarray:

@@ -42,6 +42,9 @@ FURNITURE_HEIGHT_M = 0.6
 DT_S = 0.1
 #: the swept footprint's sampling step along the tour, as a share of the robot's length
 SAMPLE_PER_LENGTH = 0.25
+#: a room visit tries up to VISIT_DEPTHS depths, each VISIT_DEPTH_STEP robot lengths shallower than the last
+VISIT_DEPTHS = 8
+VISIT_DEPTH_STEP = 0.25
 
 Point = tuple[float, float]
 
@@ -215,20 +218,21 @@ def trace(path: tuple[dict, ...] | list[dict], start: tuple[float, float, float]
     x, y, th = start
     out = [(x, y, th)]
     for piece in path:
+        back = -1.0 if piece.get("reverse", False) else 1.0      # a reverse piece retraces the forward one
         if "straight_m" in piece:
             n = max(1, math.ceil(piece["straight_m"] / step_m))
             for i in range(1, n + 1):
-                d = piece["straight_m"] * i / n
+                d = back * piece["straight_m"] * i / n
                 out.append((x + d * math.cos(th), y + d * math.sin(th), th))
             x, y = out[-1][0], out[-1][1]
             continue
-        angle, radius = math.radians(piece["turn_deg"]), piece["radius_m"]
+        angle, radius = back * math.radians(piece["turn_deg"]), piece["radius_m"]
         n = max(1, math.ceil(max(abs(angle) * radius, abs(angle) * robot.length_m / 2) / step_m))
         if radius == 0:
             for i in range(1, n + 1):
                 out.append((x, y, th + angle * i / n))
         else:
-            sign = math.copysign(1.0, angle)
+            sign = back * math.copysign(1.0, angle)          # the centre stays on the steering's side
             cx, cy = x - sign * radius * math.sin(th), y + sign * radius * math.cos(th)
             for i in range(1, n + 1):
                 t = th + angle * i / n
@@ -273,19 +277,20 @@ def _keyhole(sign: int, r: float) -> list[dict]:
     return [{"turn_deg": 270.0 * sign, "radius_m": r}, {"turn_deg": -90.0 * sign, "radius_m": r}]
 
 
-def _visit(room: _Room, yc: float, robot: Robot, clearance: float, side_choice: float) -> tuple[list[dict], float] | None:
-    """Pieces from (door_x - r, yc) heading east into the room and back to (door_x + r, yc) heading east,
-    and the door's x; None when the room is too shallow for the turn-round."""
+def _visit(room: _Room, yc: float, robot: Robot, clearance: float, side_choice: float) -> list[tuple[list[dict], float]]:
+    """Candidate visits, [(pieces, x_m where it ends)]: from (door_x - r, yc) heading east into the room and back
+    to (door_x + r, yc) heading east; the deepest first (as deep as the turn-round allows), then shallower ones
+    in quarter lengths and (Ackermann) the keyhole to the other side, then (Ackermann) driving in and backing out
+    the same way to (door_x - r, yc), so furniture or a small room leaves another to try."""
     r = robot.turn_radius_m
     into = room.side                          # turning into a south room (side -1) is a right turn
     reach = math.hypot(robot.length_m / 2 + robot.center_x_m, robot.width_m / 2) + clearance
     back_extra = 2 * r if robot.kind == "ackermann" else 0.0
     # drive in as deep as the turn-round allows (it sweeps r further on for a keyhole)
     depth_in = abs(yc - room.y_far) - r - reach - WALL_THICKNESS_M / 2 - (r if robot.kind == "ackermann" else 0.0)
-    in_m = math.floor(1000.0 * depth_in) / 1000.0
-    if in_m - back_extra <= 0.01 or in_m <= abs(yc - room.y_door) - r:
-        return None
-    pieces = [{"turn_deg": 90.0 * into, "radius_m": r}, {"straight_m": in_m}]
+    deepest = math.floor(1000.0 * depth_in) / 1000.0
+    shallowest = max(back_extra + 0.01, abs(yc - room.y_door) - r)
+    signs = [0]
     if robot.kind == "ackermann":
         west_room = room.door_x - room.x0
         east_room = room.x1 - room.door_x
@@ -294,11 +299,31 @@ def _visit(room: _Room, yc: float, robot: Robot, clearance: float, side_choice: 
         sign = -1 if toward_west else 1
         if room.side > 0:
             sign = -sign
-        pieces += _keyhole(sign, r) + [{"straight_m": round(in_m - back_extra, 3)}]
-    else:
-        pieces += [{"turn_deg": 180.0, "radius_m": 0.0}, {"straight_m": in_m}]
-    pieces.append({"turn_deg": 90.0 * into, "radius_m": r})
-    return pieces, room.door_x
+        signs = [sign, -sign]
+    out = []
+    for k in range(VISIT_DEPTHS):
+        in_m = round(deepest - k * VISIT_DEPTH_STEP * robot.length_m, 3)
+        if in_m <= shallowest:
+            break
+        for sign in signs:
+            pieces = [{"turn_deg": 90.0 * into, "radius_m": r}, {"straight_m": in_m}]
+            if robot.kind == "ackermann":
+                pieces += _keyhole(sign, r) + [{"straight_m": round(in_m - back_extra, 3)}]
+            else:
+                pieces += [{"turn_deg": 180.0, "radius_m": 0.0}, {"straight_m": in_m}]
+            pieces.append({"turn_deg": 90.0 * into, "radius_m": r})
+            out.append((pieces, room.door_x + r))
+    if robot.kind == "ackermann":
+        # too tight for a keyhole: drive in and back out the same way (ends where it turned in)
+        deepest = math.floor(1000.0 * (depth_in + r)) / 1000.0
+        for k in range(VISIT_DEPTHS):
+            in_m = round(deepest - k * VISIT_DEPTH_STEP * robot.length_m, 3)
+            if in_m <= abs(yc - room.y_door) - r:
+                break
+            turn = {"turn_deg": 90.0 * into, "radius_m": r}
+            out.append(([turn, {"straight_m": in_m}, {"straight_m": in_m, "reverse": True}, {**turn, "reverse": True}],
+                        room.door_x - r))
+    return out
 
 
 def _return(pieces: list[dict], start: tuple[float, float, float], robot: Robot, clearance: float, fast: Any,
@@ -345,17 +370,20 @@ def generate(seed: int, size_m: Any) -> GeneratedFloor:
     visited: list[str] = []
     for room in sorted(rooms, key=lambda rm: (rm.door_x, rm.side)):
         choice = float(rng.uniform())
-        visit = _visit(room, yc, robot, clearance, choice)
-        if visit is None or room.door_x - r - x_now < 0.01 or room.door_x + r > x_end:
+        if room.door_x - r - x_now < 0.01 or room.door_x + r > x_end:
             continue
-        trial = [{"straight_m": round(room.door_x - r - x_now, 3)}] + visit[0]
-        poses = trace(trial, (x_now, yc, 0.0), robot, step)
         foot = _footprint(robot).buffer(clearance)
-        if any(fast.intersects(affinity.translate(affinity.rotate(foot, th, origin=(0, 0), use_radians=True), x, y))
-               for x, y, th in poses):
+        for k, visit in enumerate(_visit(room, yc, robot, clearance, choice)):
+            trial = [{"straight_m": round(room.door_x - r - x_now, 3)}] + visit[0]
+            # the other candidates pass closer to furniture and jambs: sampled four times finer
+            poses = trace(trial, (x_now, yc, 0.0), robot, step if k == 0 else step / 4)
+            if not any(fast.intersects(affinity.translate(affinity.rotate(foot, th, origin=(0, 0), use_radians=True), x, y))
+                       for x, y, th in poses):
+                break
+        else:
             continue
         pieces += [p for p in trial if p.get("straight_m", 1.0) > 0]
-        x_now = room.door_x + r
+        x_now = visit[1]
         visited.append(room.name)
     if x_end - x_now > 0.01:
         pieces.append({"straight_m": round(x_end - x_now, 3)})
@@ -404,7 +432,8 @@ def write_plan(floor: GeneratedFloor, path: Path) -> None:
 def scenario_text(floor: GeneratedFloor) -> str:
     """The scenario TOML of a floor: world, scripted tour, the thesis's localizer from an unknown start."""
     rb = floor.robot
-    path = ",\n  ".join("{" + ", ".join(f"{k} = {v!r}" for k, v in p.items()) + "}" for p in floor.path)
+    value = lambda v: ("true" if v else "false") if isinstance(v, bool) else repr(v)  # noqa: E731
+    path = ",\n  ".join("{" + ", ".join(f"{k} = {value(v)}" for k, v in p.items()) + "}" for p in floor.path)
     if rb.kind == "ackermann":
         kinematics = (f"wheelbase_m = {rb.wheelbase_m!r}\ntrack_m = {round(0.8 * rb.width_m, 3)!r}\n"
                       "max_steer_deg = 35.0\nsteer_encoder_error_rel = 0.05\n")

@@ -103,3 +103,13 @@ def test_kinematics_and_sensors_cover_both_kinds_over_four_seeds():
                      ("differential", "laser")}
 
 
+
+
+@pytest.mark.parametrize("size", floorgen.SIZES_M[1:])
+def test_ackermann_robots_enter_rooms_too(size):
+    """A room too small for a keyhole turn-round is entered and left backing out (reverse pieces)."""
+    for seed in (0, 2):
+        floor = floorgen.generate(seed, size)
+        assert floor.robot.kind == "ackermann" and floor.visited, f"seed {seed}: the tour enters no room"
+    backs = [p for seed in (0, 2) for p in floorgen.generate(seed, floorgen.SIZES_M[2]).path if p.get("reverse")]
+    assert backs, "the 12 x 8 m floors' rooms are too small for the keyhole: some visit backs out"

@@ -53,7 +53,7 @@ def test_a_missing_wall_is_cut_out_where_seen_through_and_a_person_leaves_nothin
     """Dynamic level 1: room1's south wall (wall_4, y = 1.46) is gone from the world; the robot drives
     west along corridor_w under it while a person walks across the corridor ahead of it."""
     path = write(tmp_path, ticks=300, particles=100)
-    text = path.read_text().replace("path = [{straight_m = 0.40}, {turn_deg = 90.0, radius_m = 0.15}]",
+    text = path.read_text().replace('init = "known"', 'init = "known"\nlocalized_rule = "thesis"').replace("path = [{straight_m = 0.40}, {turn_deg = 90.0, radius_m = 0.15}]",
                                     "path = [{straight_m = 0.40}, {turn_deg = 90.0, radius_m = 0.15}, "
                                     "{straight_m = 0.55}]")
     world_before = text[text.index("[world]"):text.index("[maps]")]

@@ -90,9 +90,10 @@ def test_the_cone_likelihood_is_highest_near_the_true_pose(small_floor):
 def _wrong_start_job(path, recovery):
     floor = floorgen.generate(1, [3, 3])
     x, y, theta = floor.start_pose
+    # this floor is half-turn alike (localizer.alias): without recovery, the guard that can turn the cloud round is off too
     return {"scenario": str(path), "seed": 1, "impl": "amcl", "series": True,
             "params": {"localized_rule": "calibrated", "init": "known", "init_pose": [x + 1.0, y, theta],
-                       "init_probability": 0.99, "recovery": recovery}}
+                       "init_probability": 0.99, "recovery": recovery, "half_turn_guard": recovery != "none"}}
 
 
 def test_amcl_escapes_a_confident_pose_one_metre_down_the_corridor(small_floor):

@@ -179,6 +179,8 @@ def test_checkpoint_restores_the_same_outputs_and_swaps_implementation(tmp_path)
     twin = Localizer()
     twin.setup(Context("localizer", scenario, spec.params, R250(1234), scenario.dt_s, scenario.seed))
     twin.restore(state)
+    assert twin.filter.particles.tobytes() == loc.filter.particles.tobytes()     # the cloud itself, not a re-draw
+    assert twin.rng.state() == loc.rng.state()
     snap = Snapshot("localizer", 4, frozenset(Localizer.reads), {})
     assert encode_value(twin.step(4, snap)) == encode_value(loc.step(4, snap))
     from localizer.participant import AmclLocalizer

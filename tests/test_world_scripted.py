@@ -95,6 +95,36 @@ def test_square_tour_closes_on_itself(tmp_path):
     assert outs[-1]["encoders"] == {"left_mps": 0.0, "right_mps": 0.0}       # stopped at the end
 
 
+def test_a_reversed_piece_retraces_the_forward_one(tmp_path):
+    """Forward 1 m, a quarter circle left, then the same two reversed: back at the start, heading as it was."""
+    text = textwrap.dedent(SQUARE).format(cyclic="false").replace(
+        "path = [{straight_m = 1.0}, {turn_deg = 90.0, radius_m = 0.0}, {straight_m = 1.0}, {turn_deg = 90.0, radius_m = 0.0},\n"
+        "        {straight_m = 1.0}, {turn_deg = 90.0, radius_m = 0.0}, {straight_m = 1.0}, {turn_deg = 90.0, radius_m = 0.0}]",
+        "path = [{straight_m = 1.0}, {turn_deg = 90.0, radius_m = 0.5}, {turn_deg = 90.0, radius_m = 0.5, reverse = true},\n"
+        "        {straight_m = 1.0, reverse = true}]")
+    assert "reverse = true" in text
+    path = tmp_path / "back.toml"
+    path.write_text(text)
+    scenario = load_scenario(path)
+    driver = driver_for(scenario)
+    outs = drive(scenario, driver.total_ticks + 5)
+    turned = max(outs, key=lambda o: o["truth"]["pose"][1])["truth"]["pose"]
+    assert turned[1] == pytest.approx(1.5, abs=0.01) and turned[0] == pytest.approx(2.5, abs=0.01)   # the arc's end
+    end = outs[-1]["truth"]["pose"]
+    assert end[:2].tolist() == pytest.approx([1.0, 1.0], abs=1e-6)
+    assert math.remainder(end[2], 2 * math.pi) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_reverse_must_be_a_flag(tmp_path):
+    from bus.errors import ScenarioError
+    text = textwrap.dedent(SQUARE).format(cyclic="false").replace("{straight_m = 1.0}, {turn_deg", "{straight_m = 1.0, reverse = 1}, {turn_deg", 1)
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError) as error:
+        driver_for(load_scenario(path))
+    assert error.value.field == "roles.vital.path[0].reverse"
+
+
 def test_cyclic_script_repeats(tmp_path):
     path = tmp_path / "square.toml"
     path.write_text(textwrap.dedent(SQUARE).format(cyclic="true"))
