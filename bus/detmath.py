@@ -122,13 +122,15 @@ def _pow2(k: np.ndarray) -> np.ndarray:
 def exp(x: Any) -> np.ndarray | float:
     """e**x, elementwise, below 1 ulp; exp(-inf) = 0, exp(inf) = inf, exp(nan) = nan."""
     a, scalar = _as_float64(x)
+    if a.size <= BLOCK and np.count_nonzero((a >= -700.0) & (a <= 700.0)) == a.size:
+        y, ki = _exp_parts(a)      # |k| <= 1010: no flags, and scaling by 2**k at once is exact (see _exp)
+        return _result(y * _pow2(ki), scalar)
     with np.errstate(all="ignore"):
         return _result(_blockwise(_exp, a), scalar)
 
 
-def _exp(a: np.ndarray) -> np.ndarray:
-    inside = (a >= _EXP_UNDERFLOW) & (a <= _EXP_OVERFLOW)
-    xs = np.where(inside, a, 0.0)
+def _exp_parts(xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(y, k) with exp(xs) = y * 2**k (int64 k), before any over- or underflow handling."""
     k = np.floor(xs * _INV_LN2 + 0.5)
     hi = xs - k * _LN2_HI
     lo = k * _LN2_LO
@@ -136,10 +138,22 @@ def _exp(a: np.ndarray) -> np.ndarray:
     t = r * r
     c = r - t * (_P1 + t * (_P2 + t * (_P3 + t * (_P4 + t * _P5))))
     y = 1.0 - ((lo - (r * c) / (2.0 - c)) - hi)
-    ki = k.astype(np.int64)
+    return y, k.astype(np.int64)
+
+
+def _exp(a: np.ndarray) -> np.ndarray:
+    inside = (a >= _EXP_UNDERFLOW) & (a <= _EXP_OVERFLOW)
+    every_inside = bool(inside.all())
+    xs = a if every_inside else np.where(inside, a, 0.0)
+    y, ki = _exp_parts(xs)
+    if every_inside and ki.min(initial=0) >= -1020 and ki.max(initial=0) <= 1020:
+        # no element under- or overflows: scaling by 2**(k >> 1) and then 2**(k - (k >> 1)) is exact,
+        # and so is scaling by 2**k at once
+        return y * _pow2(ki)
     k1 = ki >> 1
     out = (y * _pow2(k1)) * _pow2(ki - k1)
-    out = np.where(inside, out, np.where(a > _EXP_OVERFLOW, _INF, np.where(a < _EXP_UNDERFLOW, 0.0, _NAN)))
+    if not every_inside:
+        out = np.where(inside, out, np.where(a > _EXP_OVERFLOW, _INF, np.where(a < _EXP_UNDERFLOW, 0.0, _NAN)))
     return out
 
 
@@ -180,6 +194,8 @@ def log(x: Any) -> np.ndarray | float:
     a, scalar = _as_float64(x)
     if a.size <= FEW:
         return _result(_each(_log_float, a), scalar)
+    if a.size <= BLOCK and np.count_nonzero((a >= _MIN_NORMAL) & (a < _INF)) == a.size:
+        return _result(_log_scaled(a, None), scalar)   # positive, normal and finite: no flags, no selections
     with np.errstate(all="ignore"):
         return _result(_blockwise(_log, a), scalar)
 
@@ -192,12 +208,20 @@ def _log(a: np.ndarray) -> np.ndarray:
     any_subnormal = bool(subnormal.any())
     if any_subnormal:
         xs = np.where(subnormal, xs * _TWO54, xs)
+    out = _log_scaled(xs, np.where(subnormal, 54, 0) if any_subnormal else None)
+    if not every_ok:
+        out = np.where(ok, out, np.where(a == 0.0, -_INF, np.where(a == _INF, _INF, _NAN)))
+    return out
+
+
+def _log_scaled(xs: np.ndarray, scaled: np.ndarray | None) -> np.ndarray:
+    """log of positive normal finite xs, less `scaled` (the powers of two a subnormal was scaled by, or None)."""
     bits = xs.view(np.int64)
     hx = bits >> 32
     lx = bits & 0xFFFFFFFF
     k = (hx >> 20) - 1023
-    if any_subnormal:
-        k = k - np.where(subnormal, 54, 0)
+    if scaled is not None:
+        k = k - scaled
     hx = hx & 0x000FFFFF
     i = (hx + 0x95F64) & 0x100000
     k = k + (i >> 20)
@@ -209,13 +233,20 @@ def _log(a: np.ndarray) -> np.ndarray:
     t1 = w * (_LG2 + w * (_LG4 + w * _LG6))
     t2 = z * (_LG1 + w * (_LG3 + w * (_LG5 + w * _LG7)))
     big_r = t2 + t1
-    hfsq = 0.5 * f * f
     use_hfsq = ((hx - 0x6147A) | (0x6B851 - hx)) > 0
-    with_hfsq = dk * _LN2_HI - ((hfsq - (s * (hfsq + big_r) + dk * _LN2_LO)) - f)
-    without = dk * _LN2_HI - ((s * (f - big_r) - dk * _LN2_LO) - f)
-    out = np.where(use_hfsq, with_hfsq, without)
-    if not every_ok:
-        out = np.where(ok, out, np.where(a == 0.0, -_INF, np.where(a == _INF, _INF, _NAN)))
+    n_hfsq = int(np.count_nonzero(use_hfsq))  # each formula is computed only when some element takes it
+    k_hi, k_lo = dk * _LN2_HI, dk * _LN2_LO
+    if n_hfsq:
+        hfsq = 0.5 * f * f
+        with_hfsq = k_hi - ((hfsq - (s * (hfsq + big_r) + k_lo)) - f)
+    if n_hfsq < use_hfsq.size:
+        without = k_hi - ((s * (f - big_r) - k_lo) - f)
+    if n_hfsq == use_hfsq.size:
+        out = with_hfsq
+    elif n_hfsq == 0:
+        out = without
+    else:
+        out = np.where(use_hfsq, with_hfsq, without)
     return out
 
 
@@ -244,8 +275,62 @@ def _atan_nonneg(t: np.ndarray) -> np.ndarray:
     return np.where(t >= 2.0**66, _ATAN_HI[3] + _ATAN_LO[3], out)
 
 
+def _atan_nonneg_float(t: float) -> float:
+    """`_atan_nonneg` of one float in plain Python floats (only the interval it falls in)."""
+    if t < 2.0**-29:
+        return t
+    if t >= 2.0**66:
+        return _ATAN_HI[3] + _ATAN_LO[3]
+    interval = (t >= 0.4375) + (t >= 0.6875) + (t >= 1.1875) + (t >= 2.4375)
+    if interval == 0:
+        xr = t
+    elif interval == 1:
+        xr = (2.0 * t - 1.0) / (2.0 + t)
+    elif interval == 2:
+        xr = (t - 1.0) / (t + 1.0)
+    elif interval == 3:
+        xr = (t - 1.5) / (1.0 + 1.5 * t)
+    else:
+        xr = -1.0 / t
+    z = xr * xr
+    w = z * z
+    s1 = z * (_AT[0] + w * (_AT[2] + w * (_AT[4] + w * (_AT[6] + w * (_AT[8] + w * _AT[10])))))
+    s2 = w * (_AT[1] + w * (_AT[3] + w * (_AT[5] + w * (_AT[7] + w * _AT[9]))))
+    if interval == 0:
+        return xr - xr * (s1 + s2)
+    return _ATAN_HI[interval - 1] - ((xr * (s1 + s2) - _ATAN_LO[interval - 1]) - xr)
+
+
+def _atan2_float(y: float, x: float) -> float:
+    """`atan2` of two floats in plain Python floats: the operations of the array path in the same order
+    (only the case the pair falls in), so the same bits without numpy's per-call overhead."""
+    if y != y or x != x:
+        return _NAN
+    y_neg, x_neg = math.copysign(1.0, y) < 0.0, math.copysign(1.0, x) < 0.0
+    if y == 0.0:
+        return (-_PI if y_neg else _PI) if x_neg else y
+    half_pi = -_PI_O_2 if y_neg else _PI_O_2
+    if x == 0.0:
+        return half_pi
+    y_inf, x_inf = abs(y) == _INF, abs(x) == _INF
+    if x_inf:
+        return (-1.0 if y_neg else 1.0) * ((3.0 * _PI_O_4 if x_neg else _PI_O_4) if y_inf else (_PI if x_neg else 0.0))
+    if y_inf:
+        return half_pi
+    k = (_high_word_float(y) - _high_word_float(x)) >> 20
+    if k > 60:
+        return half_pi
+    z = 0.0 if x_neg and k < -60 else _atan_nonneg_float(abs(y / x))
+    if x_neg:
+        return (z - _PI_LO) - _PI if y_neg else _PI - (z - _PI_LO)
+    return -z if y_neg else z
+
+
 def atan2(y: Any, x: Any) -> np.ndarray | float:
     """The angle of the point (x, y) in [-pi, pi], elementwise, as C99 atan2 (signed zeros, infinities)."""
+    if (isinstance(y, (float, int, np.floating)) and isinstance(x, (float, int, np.floating))
+            and not isinstance(y, bool) and not isinstance(x, bool)):
+        return _atan2_float(float(y), float(x))
     ya, y_scalar = _as_float64(y)
     xa, x_scalar = _as_float64(x)
     ya, xa = (np.array(v, order="C") for v in np.broadcast_arrays(ya, xa))
@@ -462,14 +547,79 @@ def _cos_of_parts(finite, xs, n, sin_part, cos_part) -> np.ndarray:
     return np.where(finite, out, _NAN)
 
 
+_TINY_HIGH = 0x3E500000  # high word of 2**-26: |x| < 2**-26 exactly when the high word without the sign is below it
+
+
 def _sin_cos_block(a: np.ndarray, want_sin: bool) -> np.ndarray:
+    both = _sincos_medium(a)
+    if both is not None:
+        return both[0] if want_sin else both[1]
     parts = _reduced_parts(a)
     return _sin_of_parts(*parts) if want_sin else _cos_of_parts(*parts)
 
 
 def _sincos_block(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    both = _sincos_medium(a)
+    if both is not None:
+        return both
     parts = _reduced_parts(a)
     return _sin_of_parts(*parts), _cos_of_parts(*parts)
+
+
+def _sincos_medium(x: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(sin, cos) of a block whose elements are all finite, below the fmod bound and need at most the
+    first refinement of rem_pio2 (angles of a few turns, the common case); None for any other block.
+
+    The operations of _reduced_parts, _kernel_sin, _kernel_cos and the selections, in the same order
+    on the same values: a branch is computed only where some element takes it, the shared z = y0 * y0
+    and w = z * z once, and the quadrant's table lookup as a swap and a negation (exact)."""
+    hw = (x.view(np.int64) >> 32) & 0x7FFFFFFF
+    if not x.size or np.maximum.reduce(hw, axis=None) >= _MEDIUM_BOUND:   # inf, nan or a large angle: the general path
+        return None
+    small = hw <= _PI_O_4_BOUND
+    n_small = int(np.count_nonzero(small))
+    if n_small == x.size:                                 # every element is its own reduced argument
+        y0, y1, n = x, np.zeros_like(x), None
+    else:
+        fn = np.rint(x * _INV_PIO2)
+        r1 = x - fn * _PIO2_1
+        w1 = fn * _PIO2_1T
+        y0 = r1 - w1
+        if np.count_nonzero((hw >> 20) - (_high_word(y0) >> 20) > 16):
+            return None                                   # an angle near a multiple of pi/2: more refinement
+        y1 = (r1 - y0) - w1
+        n = fn.astype(np.int64)
+        if n_small:
+            y0 = np.where(small, x, y0)
+            y1 = np.where(small, 0.0, y1)
+            n = np.where(small, 0, n)
+        n &= 3
+    z = y0 * y0
+    w = z * z
+    r = _S[1] + z * (_S[2] + z * _S[3]) + z * w * (_S[4] + z * _S[5])
+    v = z * y0
+    if n is None:
+        sin_part = y0 + v * (_S[0] + z * r)
+    else:
+        sin_part = y0 - ((z * (0.5 * y1 - v * r) - y1) - v * _S[0])
+        if n_small:
+            sin_part = np.where(small, y0 + v * (_S[0] + z * r), sin_part)
+    rc = z * (_C[0] + z * (_C[1] + z * _C[2])) + w * w * (_C[3] + z * (_C[4] + z * _C[5]))
+    hz = 0.5 * z
+    wc = 1.0 - hz
+    cos_part = wc + (((1.0 - wc) - hz) + (z * rc - y0 * y1))
+    if n is None:
+        sin_x, cos_x = sin_part, cos_part
+    else:
+        odd = (n & 1).astype(np.bool_)
+        sin_x = np.where(odd, cos_part, sin_part)         # [s, c, -s, -c][n]
+        cos_x = np.where(odd, sin_part, cos_part)         # [c, -s, -c, s][n]
+        np.negative(sin_x, out=sin_x, where=(n & 2).astype(np.bool_))
+        np.negative(cos_x, out=cos_x, where=((n + 1) & 2).astype(np.bool_))
+    tiny = hw < _TINY_HIGH
+    if np.count_nonzero(tiny):                            # sin(x) = x, keeps the sign of zero
+        sin_x = np.where(tiny, x, sin_x)
+    return sin_x, cos_x
 
 
 def sincos(x: Any) -> tuple[np.ndarray, np.ndarray] | tuple[float, float]:
@@ -484,6 +634,10 @@ def sincos(x: Any) -> tuple[np.ndarray, np.ndarray] | tuple[float, float]:
         pairs = [_sincos_float(v) for v in a.reshape(-1).tolist()]
         return (np.array([p[0] for p in pairs], dtype=np.float64).reshape(a.shape),
                 np.array([p[1] for p in pairs], dtype=np.float64).reshape(a.shape))
+    if a.size <= BLOCK:
+        both = _sincos_medium(a)              # finite angles of a few turns raise no floating-point flags
+        if both is not None:
+            return both
     with np.errstate(all="ignore"):
         if a.size <= BLOCK:
             return _sincos_block(a)

@@ -150,29 +150,37 @@ class R250:
         self.words(WARMUP_WORDS)
 
     def _set_ring(self, ring: np.ndarray, spare: float | None) -> None:
-        # _buf = 250 ring words then len(_ahead) words generated ahead; _pos of them are consumed.
+        # _buf = 250 ring words then _n_ahead words generated ahead; _pos of them are consumed. _ahead holds
+        # up to _CHUNK of the ahead words from _ahead_at on as Python ints, for scalar draws.
         self._buf = ring.copy()
+        self._n_ahead = 0
         self._ahead: list[int] = []
+        self._ahead_at = 0
         self._pos = 0
         self._spare = spare
 
     def _refill(self) -> None:
         self._buf = _extend(self._buf[-RING:], _CHUNK)
-        self._ahead = self._buf[RING:].tolist()
+        self._n_ahead = _CHUNK
+        self._ahead, self._ahead_at = [], 0
         self._pos = 0
 
     def next_word(self) -> int:
         """The next word, a Python int in [0, 2**32)."""
-        if self._pos == len(self._ahead):
+        if self._pos == self._n_ahead:
             self._refill()
-        word = self._ahead[self._pos]
+        i = self._pos - self._ahead_at
+        if not 0 <= i < len(self._ahead):
+            self._ahead = self._buf[RING + self._pos:RING + self._pos + _CHUNK].tolist()
+            self._ahead_at, i = self._pos, 0
+        word = self._ahead[i]
         self._pos += 1
         return word
 
     def words(self, n: int) -> np.ndarray:
         """The next n words: uint32 (n,)."""
         n = _count(n, "words(n): n")
-        avail = len(self._ahead) - self._pos
+        avail = self._n_ahead - self._pos
         start = RING + self._pos
         if n <= avail:
             self._pos += n
@@ -183,12 +191,18 @@ class R250:
         return np.concatenate([head, fresh[RING:]])
 
     def _peek(self, n: int) -> np.ndarray:
-        """The next n words without consuming them: uint32 (n,), what words(n) would return."""
-        avail = len(self._ahead) - self._pos
+        """The next n words without consuming them: uint32 (n,), what words(n) would return (a view that
+        the next draws may not overwrite). Words it has to generate stay ahead in the buffer, so drawing
+        them afterwards costs no second generation."""
+        avail = self._n_ahead - self._pos
+        if n > avail:
+            fresh = _extend(self._buf[-RING:], n - avail)
+            self._buf = np.concatenate([self._buf[self._pos:], fresh[RING:]])
+            self._n_ahead = self._buf.shape[0] - RING
+            self._ahead, self._ahead_at = [], 0
+            self._pos = 0
         start = RING + self._pos
-        if n <= avail:
-            return self._buf[start:start + n]
-        return np.concatenate([self._buf[start:], _extend(self._buf[-RING:], n - avail)[RING:]])
+        return self._buf[start:start + n]
 
     def uniform(self) -> float:
         """A float in [0, 1) with 53 random bits (two words)."""
@@ -254,7 +268,10 @@ class R250:
     def normal_array(self, n: int, mean: float = 0.0, std: float = 1.0) -> np.ndarray:
         """n normal draws: float64 (n,), bit for bit the same as n calls of `normal(mean, std)`."""
         n = _count(n, "normal_array(n): n")
-        return mean + std * self._standard_normals(n)
+        z = self._standard_normals(n)
+        if mean == 0.0 and std == 1.0:
+            return z        # 0.0 + 1.0 * z is z: a polar normal is never -0.0 (u * f with u = 2U - 1 != -0.0)
+        return mean + std * z
 
     def integers(self, n: int, high: int) -> np.ndarray:
         """n integers uniform in [0, high), 1 <= high <= 2**32: int64 (n,)."""

@@ -4,8 +4,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import yaml
-from PIL import Image
 
 from bus.errors import ScenarioError
 from maps.polygon_map import FreeGrid, PolygonMap, Wall
@@ -48,6 +46,9 @@ def load_ros_map(yaml_path: Path, clearance_m: float = 0.0) -> PolygonMap:
     Occupied pixels become walls along their boundary; free pixels (rasterised at the image resolution,
     eroded by clearance_m) are the free grid. Raises ScenarioError for missing fields or files.
     """
+    import yaml  # here, not at the top: only a scenario with a ROS map needs YAML and PIL
+    from PIL import Image
+
     file = str(yaml_path)
     try:
         meta = yaml.safe_load(Path(yaml_path).read_text(encoding="utf-8"))

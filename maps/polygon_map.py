@@ -62,6 +62,8 @@ class FreeGrid:
         """(n, 2) points in metres -> (n,) bool: the point's cell is free."""
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
         ix, iy, inside = self.cells(xy)
+        if inside.all():
+            return self.mask[ix, iy]
         out = np.zeros(xy.shape[0], dtype=bool)
         out[inside] = self.mask[ix[inside], iy[inside]]
         return out

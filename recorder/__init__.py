@@ -12,7 +12,10 @@ and `run.rrd` (the Rerun view). Every MCAP segment, profile "simrob", holds:
   `clock/fingerprint` (the 32-byte chain after the tick), one per blackboard key `role/entry` (the
   envelope bytes as they travelled), `events/swap`, `events/fault`; every message has log time =
   publish time = sim ns and sequence = tick;
-* one uncompressed chunk per tick (per flush): a crash loses at most the tick being written.
+* zstd-compressed chunks of 20 ticks each (layout.TICKS_PER_CHUNK, the last one may hold fewer). A flush
+  that does not complete a chunk appends the ticks since the last flush to `run.mcap.pending` (an MCAP
+  stream of one chunk per flush), removed once they are in a chunk: a crash loses at most the tick
+  being written, and RunReader reads a cut-off segment's pending file after it.
 
 Modules: writer (RunWriter), reader (RunReader), playback (Playback participant), replay (replay),
 rerun_view (RerunLogger, RerunSink, rrd_from_recording), rerun_control (the control entries), rerun_blueprint

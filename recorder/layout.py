@@ -16,12 +16,19 @@ FINGERPRINT_TOPIC = "clock/fingerprint"
 EVENT_TOPICS = {"swap": "events/swap", "fault": "events/fault", "operator": "events/operator"}
 FIXED_TOPICS = (GRANT_TOPIC, FINGERPRINT_TOPIC, *EVENT_TOPICS.values())
 SIDECAR = "run.json"
+TICKS_PER_CHUNK = 20                        # ticks per chunk of a segment (the last chunk may hold fewer)
+PENDING_SUFFIX = ".pending"                 # run.mcap.pending: flushed ticks not yet in a chunk of run.mcap
 _SEGMENT = re.compile(r"^run(?:\.(\d{3,}))?\.mcap$")
 
 
 def segment_path(run_dir: Path, index: int) -> Path:
     """Segment 0 is `run.mcap`, segment n is `run.00n.mcap`."""
     return run_dir / ("run.mcap" if index == 0 else f"run.{index:03d}.mcap")
+
+
+def pending_path(segment: Path) -> Path:
+    """The pending file of a segment: its flushed ticks that are not yet in one of its chunks."""
+    return segment.with_name(segment.name + PENDING_SUFFIX)
 
 
 def segment_index(path: Path) -> int | None:

@@ -1,4 +1,5 @@
-"""A lean MCAP writer for the recorder: one zstd-compressed chunk per flush, packed in a few calls.
+"""A lean MCAP writer for the recorder: one zstd-compressed chunk per flush, packed in a few calls (the
+run writer flushes it every TICKS_PER_CHUNK ticks, recorder.layout).
 
 Rare records (header, metadata, attachments, channels, the summary) are written with the `mcap`
 library's record classes; the per-tick path (messages, their chunk and message indexes) is packed
@@ -26,8 +27,9 @@ MAGIC = bytes([137, 77, 67, 65, 80, 48, 13, 10])
 _MESSAGE = struct.Struct("<BQHIQQ")          # opcode, length, channel id, sequence, log time, publish time
 _CHUNK = struct.Struct("<BQQQQI")             # opcode, length, start, end, uncompressed size, crc
 CHUNK_COMPRESSION = "zstd"
-CHUNK_ZSTD_LEVEL = 1  # fixed, so the same calls give the same bytes (Trinity: 1.87x at levels 1 to 9)
+CHUNK_ZSTD_LEVEL = 1  # fixed, so the same calls give the same bytes (higher levels gain < 3 % on Trinity)
 _COMPRESSION_FIELD = struct.pack("<I", len(CHUNK_COMPRESSION)) + CHUNK_COMPRESSION.encode()
+_NO_COMPRESSION_FIELD = struct.pack("<I", 0)  # compression "": the records as they are
 _RECORDS_LENGTH = struct.Struct("<Q")
 _INDEX_HEAD = struct.Struct("<BQHI")          # opcode, length, channel id, byte length of the entries
 SPOOL_IN_MEMORY = 1 << 20                     # chunk-index bytes kept in memory before the spool moves to disk
@@ -37,6 +39,11 @@ def _record(record) -> bytes:
     builder = RecordBuilder()
     record.write(builder)
     return builder.end()
+
+
+def stream_start(profile: str, library: str) -> bytes:
+    """The bytes an MCAP stream starts with: the magic and the header record."""
+    return MAGIC + _record(Header(profile=profile, library=library))
 
 
 class McapStream:
@@ -58,8 +65,9 @@ class McapStream:
         self._start_ns = 0
         self._end_ns = 0
         self._compressor = zstandard.ZstdCompressor(level=CHUNK_ZSTD_LEVEL, threads=0)
+        self._channel_records: list[bytes] = []
         self._reset_chunk()
-        self._write(MAGIC + _record(Header(profile=profile, library=library)))
+        self._write(stream_start(profile, library))
 
     def _reset_chunk(self) -> None:
         self._parts: list[bytes] = []
@@ -67,6 +75,7 @@ class McapStream:
         self._index: dict[int, list[int]] = {}
         self._chunk_start_ns: int | None = None
         self._chunk_end_ns = 0
+        self._channels_before_chunk = len(self._channel_records)   # channel records in earlier chunks
 
     def _write(self, data: bytes) -> None:
         self._handle.write(data)
@@ -95,6 +104,7 @@ class McapStream:
         self._channels[channel.id] = channel
         self._counts[channel.id] = 0
         data = _record(channel)
+        self._channel_records.append(data)
         self._parts.append(data)
         self._size += len(data)
         return channel.id
@@ -113,6 +123,23 @@ class McapStream:
         self._end_ns = max(self._end_ns, time_ns)
         self._messages += 1
         self._counts[channel_id] += 1
+
+    @property
+    def parts(self) -> int:
+        """How many records the chunk in progress holds so far."""
+        return len(self._parts)
+
+    def partial_chunk(self, parts_from: int, start_ns: int, end_ns: int) -> bytes:
+        """The chunk in progress's records from `parts_from` on as a Chunk record of their own (log times
+        start_ns to end_ns), uncompressed (it is short-lived), for a stream that holds the ones before: from 0, the channel records of the
+        earlier chunks come first, so that it is a stream of its own. The chunk in progress is unchanged."""
+        records = b"".join(self._parts[parts_from:])
+        if parts_from == 0:
+            records = b"".join(self._channel_records[:self._channels_before_chunk]) + records
+        head = (_CHUNK.pack(Opcode.CHUNK, 8 * 3 + 4 + len(_NO_COMPRESSION_FIELD) + 8 + len(records), start_ns,
+                            end_ns, len(records), zlib.crc32(records))
+                + _NO_COMPRESSION_FIELD + _RECORDS_LENGTH.pack(len(records)))
+        return head + records
 
     def flush(self) -> None:
         """Close the chunk in progress (if it holds a message), write it with its message indexes, and

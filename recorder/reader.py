@@ -24,10 +24,11 @@ from mcap.stream_reader import CRCValidationError, breakup_chunk
 from bus.codec import CodecError, Envelope, decode_value, encode_value
 from recorder.errors import RecordingError, RecordingWarning
 from recorder.layout import (EVENT_TOPICS, FINGERPRINT_TOPIC, FIXED_TOPICS, FORMAT, GRANT_TOPIC, PROFILE, RUN_METADATA,
-                             SEGMENT_METADATA, SUMMARY_METADATA, segment_index, segment_paths)
+                             SEGMENT_METADATA, SUMMARY_METADATA, pending_path, segment_index, segment_paths)
 
 MAGIC = bytes([137, 77, 67, 65, 80, 48, 13, 10])
 _KIND_OF_TOPIC = {topic: kind for kind, topic in EVENT_TOPICS.items()}
+PENDING = object()  # marks where a segment's records end and its pending file's begin
 _TOP_LEVEL = {Opcode.HEADER: Header, Opcode.METADATA: Metadata, Opcode.CHANNEL: Channel,
               Opcode.DATA_END: DataEnd, Opcode.FOOTER: Footer}
 
@@ -86,10 +87,21 @@ class _Segment:
         return None if cls is None else cls.read(stream)
 
     def records(self) -> Iterator[Any]:
-        """Header, Metadata, Attachment, Channel and Message records in file order (chunks opened)."""
+        """Header, Metadata, Attachment, Channel and Message records in file order (chunks opened). A segment
+        cut off by a crash is followed by the records of its pending file (recorder.writer.RunWriter), after
+        the marker PENDING."""
+        yield from self._file_records(self.path)
+        pending = pending_path(self.path)
+        if not self.closed and pending.is_file():
+            cut = self.cut
+            yield PENDING
+            yield from self._file_records(pending, metadata=False)
+            self.cut, self.closed = f"{cut}; its last flushed ticks are read from {pending.name}", False
+
+    def _file_records(self, path: Path, metadata: bool = True) -> Iterator[Any]:
         self.cut, self.closed = None, False
         try:
-            handle = open(self.path, "rb")
+            handle = open(path, "rb")
         except OSError as exc:
             raise self._fail(f"cannot be opened ({exc.strerror})", "check the path") from exc
         with handle:
@@ -131,7 +143,8 @@ class _Segment:
                         raise self._fail(f"is an MCAP file of profile {record.profile!r}, not a simrob recording",
                                          "give a recording made by `simrob run`")
                 elif isinstance(record, Metadata):
-                    self.metadata[record.name] = record.metadata
+                    if metadata:
+                        self.metadata[record.name] = record.metadata
                 elif isinstance(record, Attachment):
                     self.attachments[record.name] = record.data
                 elif isinstance(record, DataEnd):
@@ -159,7 +172,11 @@ class _Segment:
         """Complete ticks and events in file order; a tick without its fingerprint message is left out."""
         topics: dict[int, str] = {}
         pending: dict[str, Any] | None = None
+        last, from_pending = -1, False
         for record in self.records():
+            if record is PENDING:                 # the pending file: its own channel ids, and it may repeat
+                topics, pending, from_pending = {}, None, True   # the ticks of a chunk written just before
+                continue
             if isinstance(record, Channel):
                 topics[record.id] = record.topic
                 continue
@@ -179,7 +196,9 @@ class _Segment:
                 fingerprint = self._decode(record.data, topic)
                 if not isinstance(fingerprint, bytes) or len(fingerprint) != 32:
                     raise self._fail(f"the fingerprint of tick {tick} is not 32 bytes", "record the run again")
-                yield TickRecord(tick, sim_ns, pending["grant"], pending["writes"], fingerprint)
+                if not (from_pending and tick <= last):
+                    last = tick
+                    yield TickRecord(tick, sim_ns, pending["grant"], pending["writes"], fingerprint)
                 pending = None
             else:
                 pending["writes"].append((topic, record.data))

@@ -19,10 +19,10 @@ from bus.codec import encode_value
 from bus.errors import ScenarioError
 from bus.keys import split_key
 from recorder.errors import RecordingError
-from recorder.mcap_stream import McapStream
+from recorder.mcap_stream import McapStream, stream_start
 from recorder.layout import (ENCODING, EVENT_TOPICS, FINGERPRINT_TOPIC, FIXED_TOPICS, FORMAT, GRANT_TOPIC,
                              LIBRARY, PROFILE, RUN_METADATA, SEGMENT_METADATA, SIDECAR, SUMMARY_METADATA,
-                             segment_path, segment_paths)
+                             TICKS_PER_CHUNK, pending_path, segment_path, segment_paths)
 from scenarios.loader import SCENARIOS_DIR
 from scenarios.model import Scenario
 
@@ -102,6 +102,13 @@ class RunWriter:
 
     path: the segment file (e.g. runs/<run_id>/run.mcap); roles: the run's role names. Everything
     written is a function of the calls: log/publish times are sim ns, attachments carry time 0.
+
+    The segment's chunks hold TICKS_PER_CHUNK ticks each (zstd finds far more to share across ticks
+    than within one). A flush that does not complete a chunk writes the messages since the last flush
+    to the pending file beside the segment (`run.mcap.pending`: an MCAP stream of one chunk per
+    flush, without indexes or summary) instead, so every flushed tick survives a SIGKILL as before; the pending file is removed
+    once its ticks are in a chunk of the segment, and RunReader reads it after a segment cut off by a
+    crash.
     """
 
     def __init__(self, path: Path, scenario: Scenario, run_id: str, roles: list[str], *,
@@ -129,6 +136,12 @@ class RunWriter:
         if impls:  # `simrob run --impl ROLE=IMPL`: a replay runs these roles with the same implementations
             self.run_metadata["impls"] = dict(sorted(impls.items()))
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._pending_path = pending_path(self.path)
+        self._pending_path.unlink(missing_ok=True)        # an earlier writer's, of the file replaced now
+        self._pending_handle = None
+        self._pending_from = 0             # the records of the chunk in progress up to here are in the pending file
+        self._window_ns: tuple[int, int] | None = None           # log times of the messages since the last flush
+        self._chunk_ticks = 0                                    # ticks in the segment's chunk in progress
         self._stream = open(self.path, "wb")
         self._mcap = McapStream(self._stream, profile=PROFILE, library=LIBRARY)
         self._mcap.metadata(RUN_METADATA, _metadata_strings(self.run_metadata))
@@ -174,8 +187,31 @@ class RunWriter:
 
     def _add(self, topic: str, sequence: int, sim_ns: int, data: bytes) -> None:
         self._mcap.message(self._channels[topic], sequence, sim_ns, data)
+        window = self._window_ns
+        self._window_ns = (sim_ns, sim_ns) if window is None else (min(window[0], sim_ns), max(window[1], sim_ns))
         self.messages += 1
         self.bytes += len(data)
+
+    def _flush_pending(self) -> None:
+        """The records since the last flush, as one chunk of the pending file, handed to the OS."""
+        parts = self._mcap.parts
+        if parts == self._pending_from or self._window_ns is None:
+            return
+        chunk = self._mcap.partial_chunk(self._pending_from, *self._window_ns)
+        if self._pending_handle is None:
+            self._pending_handle = open(self._pending_path, "wb")
+            chunk = stream_start(PROFILE, LIBRARY) + chunk
+        self._pending_handle.write(chunk)
+        self._pending_handle.flush()
+        self._pending_from, self._window_ns = parts, None
+
+    def _drop_pending(self) -> None:
+        """Remove the pending file: its ticks are in the segment now."""
+        self._pending_from, self._window_ns = 0, None
+        if self._pending_handle is not None:
+            self._pending_handle.close()
+            self._pending_handle = None
+        self._pending_path.unlink(missing_ok=True)
 
     def _check_open(self) -> None:
         if self._closed:
@@ -202,6 +238,7 @@ class RunWriter:
                 self._channel(key, {"role": role})
             self._add(key, tick, sim_ns, bytes(data))
         self._add(FINGERPRINT_TOPIC, tick, sim_ns, encode_value(bytes(fingerprint)))
+        self._chunk_ticks += 1
         self._segment_last = tick
         self.last_tick = tick if self.last_tick is None else max(self.last_tick, tick)
 
@@ -213,9 +250,16 @@ class RunWriter:
         self._add(EVENT_TOPICS[kind], tick, sim_ns, encode_value(dict(payload)))
 
     def flush(self) -> None:
-        """Close the chunk in progress and hand everything to the OS: it survives a SIGKILL of this process."""
+        """Hand everything written so far to the OS, so that it survives a SIGKILL of this process: the
+        chunk in progress once it holds TICKS_PER_CHUNK ticks, else the messages since the last flush
+        to the pending file."""
         self._check_open()
-        self._mcap.flush()
+        if self._chunk_ticks >= TICKS_PER_CHUNK:
+            self._mcap.flush()
+            self._chunk_ticks = 0
+            self._drop_pending()
+        else:
+            self._flush_pending()
 
     def close(self, summary: dict, wall: dict | None = None) -> None:
         """Write the summary (deterministic facts only) and the footer; wall-clock facts go to run.json."""
@@ -227,6 +271,7 @@ class RunWriter:
         self._mcap.metadata(SUMMARY_METADATA, _metadata_strings(summary))
         self._mcap.finish()
         self._stream.close()
+        self._drop_pending()
         self._closed = True
         self._write_sidecar({"status": "closed", **(wall or {})})
 

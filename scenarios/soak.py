@@ -183,7 +183,7 @@ def soak(scenario, out: Path, sim_hours: float) -> tuple[list[Sample], Verdict, 
     scenario = scenario.with_overrides(ticks=ticks)
     run_id = f"soak-{scenario.name}-s{scenario.seed}"
     run_dir = out / run_id
-    for old in list(run_dir.glob("run*.mcap")) + [run_dir / "run.json"]:
+    for old in list(run_dir.glob("run*.mcap")) + list(run_dir.glob("run*.mcap.pending")) + [run_dir / "run.json"]:
         old.unlink(missing_ok=True)
     stack = LocalStack(scenario, run_dir, run_id, record=True)
     started = time.perf_counter()

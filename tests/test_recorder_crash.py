@@ -17,6 +17,7 @@ import pytest
 
 from recorder import synthetic
 from recorder.errors import RecordingError, RecordingWarning
+from recorder.layout import TICKS_PER_CHUNK, pending_path
 from recorder.reader import RunReader
 from recorder.writer import RunWriter
 
@@ -58,11 +59,29 @@ def assert_prefix_of_synthetic(reader: RunReader, particles: int = 50) -> int:
 
 
 def test_killed_while_waiting_keeps_every_flushed_tick(tmp_path):
-    kill_writer(tmp_path, flushed=40, keep_going=False)
-    with pytest.warns(RecordingWarning, match="without its footer"):
+    """47 flushed ticks: two chunks of 20 in run.mcap, the last 7 in run.mcap.pending; the reader gives all."""
+    kill_writer(tmp_path, flushed=2 * TICKS_PER_CHUNK + 7, keep_going=False)
+    assert pending_path(tmp_path / "run" / "run.mcap").is_file()
+    with pytest.warns(RecordingWarning, match="without its footer.*read from run.mcap.pending"):
         reader = RunReader(tmp_path / "run")
-    assert assert_prefix_of_synthetic(reader) == 40
-    assert reader.last_tick == 39 and not reader.complete and reader.summary is None
+    assert assert_prefix_of_synthetic(reader) == 2 * TICKS_PER_CHUNK + 7
+    assert reader.last_tick == 2 * TICKS_PER_CHUNK + 6 and not reader.complete and reader.summary is None
+
+
+def test_a_pending_file_repeating_the_last_chunk_counts_once(tmp_path, closed_run):
+    """Killed between writing a chunk and removing the pending file: its ticks are in both, read once."""
+    _, data = closed_run
+    scenario = synthetic.write_scenario(tmp_path / "scenario")
+    writer = RunWriter(tmp_path / "pending" / "run.mcap", scenario, "cut", ["world", "localizer"])
+    for item in synthetic.ticks(TICKS_PER_CHUNK - 1, particles=50):
+        writer.write_tick(item.tick, item.sim_ns, item.grant, item.writes, item.fingerprint)
+        writer.flush()
+    folder = tmp_path / "both"
+    folder.mkdir()
+    (folder / "run.mcap.pending").write_bytes(pending_path(tmp_path / "pending" / "run.mcap").read_bytes())
+    (folder / "run.mcap").write_bytes(data[:-3])               # every chunk of the closed run, no footer
+    reader = RunReader(folder, quiet=True)
+    assert assert_prefix_of_synthetic(reader) == 25 and reader.last_tick == 24
 
 
 def test_killed_while_writing_keeps_a_consistent_prefix(tmp_path):

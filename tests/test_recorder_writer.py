@@ -22,6 +22,7 @@ from mcap.records import Chunk, Message, MessageIndex
 from bus.codec import decode_value
 from bus.errors import ScenarioError
 from recorder import synthetic
+from recorder.layout import TICKS_PER_CHUNK, pending_path
 from recorder.reader import RunReader
 from recorder.writer import RunWriter
 from scenarios.loader import load_scenario
@@ -82,7 +83,7 @@ def test_file_passes_mcap_reader_with_crc_validation(tmp_path, scenario):
         summary = reader.get_summary()
         attachments = {a.name: a.data for a in reader.iter_attachments()}
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}
-    assert summary.statistics.chunk_count == 20  # one chunk per flushed tick
+    assert summary.statistics.chunk_count == -(-20 // TICKS_PER_CHUNK)  # TICKS_PER_CHUNK ticks per chunk
     assert all(c.message_encoding == "msgpack" for c in summary.channels.values())
     topics = [c.topic for c in summary.channels.values()]
     assert topics[:5] == ["clock/grant", "clock/fingerprint", "events/swap", "events/fault", "events/operator"]
@@ -119,23 +120,23 @@ def test_file_passes_mcap_reader_with_crc_validation(tmp_path, scenario):
 def test_chunk_indexes_spooled_to_disk_give_the_same_file(tmp_path, scenario, monkeypatch):
     """The summary's chunk indexes wait in a spool: kept in memory or moved to disk after a few of them,
     the file is the same bytes and its summary (CRC-checked) lists every chunk."""
-    in_memory = record(tmp_path / "a", scenario, count=40).read_bytes()
+    in_memory = record(tmp_path / "a", scenario, count=10 * TICKS_PER_CHUNK).read_bytes()
     from recorder import mcap_stream
     monkeypatch.setattr(mcap_stream, "SPOOL_IN_MEMORY", 512)       # a few chunk indexes, then disk
-    on_disk = record(tmp_path / "b", scenario, count=40)
+    on_disk = record(tmp_path / "b", scenario, count=10 * TICKS_PER_CHUNK)
     assert on_disk.read_bytes() == in_memory
     with open(on_disk, "rb") as handle:
         summary = make_reader(handle, validate_crcs=True).get_summary()
-    assert len(summary.chunk_indexes) == summary.statistics.chunk_count == 40
+    assert len(summary.chunk_indexes) == summary.statistics.chunk_count == 10
 
 
 def test_the_writers_memory_stays_flat_over_a_long_recording(tmp_path, scenario, monkeypatch):
-    """One chunk per tick for 8,000 ticks: past the spool's in-memory part (64 kB here, ~500 chunk
+    """400 chunks of 20 ticks for 8,000 ticks: past the spool's in-memory part (4 kB here, ~30 chunk
     indexes) the Python memory the writer holds does not grow with the number of chunks (it grew by
     ~0.75 kB a chunk when the chunk indexes were kept as objects)."""
     import tracemalloc
     from recorder import mcap_stream
-    monkeypatch.setattr(mcap_stream, "SPOOL_IN_MEMORY", 64 * 1024)
+    monkeypatch.setattr(mcap_stream, "SPOOL_IN_MEMORY", 4 * 1024)
     writer = RunWriter(tmp_path / "run.mcap", scenario, "long", ["world", "localizer"])
     held = {}
     tracemalloc.start()
@@ -148,9 +149,9 @@ def test_the_writers_memory_stays_flat_over_a_long_recording(tmp_path, scenario,
     finally:
         tracemalloc.stop()
     writer.close({"ticks": 8000})
-    assert held[8000] - held[4000] < 200_000, held      # 4,000 more chunks: < 50 bytes each
+    assert held[8000] - held[4000] < 40_000, held       # 200 more chunks: < 200 bytes each
     with open(tmp_path / "run.mcap", "rb") as handle:
-        assert make_reader(handle, validate_crcs=True).get_summary().statistics.chunk_count == 8000
+        assert make_reader(handle, validate_crcs=True).get_summary().statistics.chunk_count == 8000 // TICKS_PER_CHUNK
 
 
 def test_reader_gives_back_what_was_written(tmp_path, scenario):
@@ -214,3 +215,16 @@ def test_bad_calls_are_refused(tmp_path, scenario):
         writer.write_event("reboot", 0, 0, {})
     with pytest.raises(ValueError, match="wall"):
         writer.close({"wall_s": 3.0})
+
+
+def test_a_closed_segment_leaves_no_pending_file(tmp_path, scenario):
+    """Flushed ticks that do not fill a chunk wait in run.mcap.pending; closing writes them to the segment
+    and removes it."""
+    writer = RunWriter(tmp_path / "run.mcap", scenario, "pending", ["world", "localizer"])
+    for item in synthetic.ticks(TICKS_PER_CHUNK + 3):
+        writer.write_tick(item.tick, item.sim_ns, item.grant, item.writes, item.fingerprint)
+        writer.flush()
+    assert pending_path(tmp_path / "run.mcap").is_file()
+    writer.close({"ticks": TICKS_PER_CHUNK + 3})
+    assert not pending_path(tmp_path / "run.mcap").exists()
+    assert [t.tick for t in RunReader(tmp_path).ticks()] == list(range(TICKS_PER_CHUNK + 3))

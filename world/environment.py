@@ -29,6 +29,8 @@ class Environment:
         self._placed: dict[str, tuple[np.ndarray, BaseGeometry]] = {}
         self._cylinders: dict[str, tuple[float, float]] = {}     # name -> (radius_m, height_m)
         self._dirty = True
+        self._solids_version = 0
+        self._cylinder_points = None       # shapely points of the cylinders' centres, made when first needed
 
     # editing -----------------------------------------------------------------------------------
     def __contains__(self, name: str) -> bool:
@@ -57,13 +59,17 @@ class Environment:
 
     def remove(self, name: str) -> None:
         del self._poses[name]
+        self._cylinder_points = None
         if self._cylinders.pop(name, None) is None:
             del self._solids[name], self._placed[name]
         self._dirty = True
+        self._solids_version += 1
 
     def move(self, name: str, pose: tuple[float, float, float]) -> None:
         pose = (float(pose[0]), float(pose[1]), float(pose[2]))
         if name in self._cylinders:
+            if self._poses.get(name) != pose:
+                self._cylinder_points = None
             self._poses[name] = pose
             return
         if self._poses.get(name) == pose and name in self._placed:
@@ -71,6 +77,7 @@ class Environment:
         self._poses[name] = pose
         self._placed[name] = place(self._solids[name], pose)
         self._dirty = True
+        self._solids_version += 1
 
     # derived structures ------------------------------------------------------------------------
     def _rebuild(self) -> None:
@@ -164,17 +171,28 @@ class Environment:
     def owner_name(self, index: int) -> str:
         return self.names[index]
 
-    def collision(self, footprint: BaseGeometry, ignore: frozenset[str] = frozenset()) -> str | None:
-        """The first object (insertion order) whose outline intersects the footprint, or None."""
+    @property
+    def solids_version(self) -> int:
+        """A number that changes whenever a solid is added, moved or removed (not when a cylinder moves)."""
+        return self._solids_version
+
+    def collision(self, footprint: BaseGeometry, ignore: frozenset[str] = frozenset(),
+                  solids_free: bool = False) -> str | None:
+        """The first object (insertion order) whose outline intersects the footprint, or None. solids_free:
+        the caller knows that no solid intersects it (the same footprint at the same solids_version), so
+        only the cylinders are tested."""
         if self._dirty:
             self._rebuild()
-        for i in sorted(int(k) for k in self._tree.query(footprint, predicate="intersects")):
-            if self._names[i] not in ignore:
-                return self._names[i]
+        if not solids_free:
+            for i in sorted(int(k) for k in self._tree.query(footprint, predicate="intersects")):
+                if self._names[i] not in ignore:
+                    return self._names[i]
         if self._cylinders:
             names = list(self._cylinders)
-            centres = shapely.points(np.array([self._poses[name][:2] for name in names], dtype=np.float64))
-            gaps = shapely.distance(footprint, centres)       # one GEOS distance per cylinder, as Point by Point
+            if self._cylinder_points is None:                 # the cylinders' centres since they last moved
+                self._cylinder_points = shapely.points(np.array([self._poses[name][:2] for name in names],
+                                                                dtype=np.float64))
+            gaps = shapely.distance(footprint, self._cylinder_points)   # one GEOS distance per cylinder
             for name, gap in zip(names, gaps.tolist()):
                 if name not in ignore and gap <= self._cylinders[name][0]:
                     return name

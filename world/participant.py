@@ -52,6 +52,7 @@ import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import shapely
 from shapely.geometry import Polygon
 
 from bus.errors import ScenarioError
@@ -122,7 +123,7 @@ def footprint_at(robot: RobotConfig, pose: tuple[float, float, float]) -> Polygo
     """The robot's footprint polygon in the world at pose."""
     x, y, th = pose
     c, s = kinematics.trig(th)
-    return Polygon([(x + c * px - s * py, y + s * px + c * py) for px, py in robot.footprint()])
+    return shapely.polygons(np.array([(x + c * px - s * py, y + s * px + c * py) for px, py in robot.footprint()]))
 
 
 class World(Participant):
@@ -186,6 +187,7 @@ class World(Participant):
             if door.closed:
                 self.env.add(door.solid_name, door_solid(door, self.config.wall_height_m))
         self.pose = self.robot.start_pose
+        self._solids_free: tuple | None = None   # (pose, environment, solids_version) known free of solids
         self.actuator = (0.0, 0.0)         # (speed_mps, steer_rad) or (left_mps, right_mps)
         self.command_tick: int | None = None   # the tick of the last command applied
         self.contact = ""
@@ -284,7 +286,10 @@ class World(Participant):
         """Advance the pose along the exact arc, stopping before the first collision; returns the
         fraction of dt travelled and the object hit (None when free)."""
         r = self.robot
-        blocker = self.env.collision(footprint_at(r, self.pose))
+        # the pose the last step ended on was tested against the solids then: unless they changed since,
+        # only the cylinders (which move every tick) are tested again
+        free = self._solids_free == (self.pose, id(self.env), self.env.solids_version)
+        blocker = self.env.collision(footprint_at(r, self.pose), solids_free=free)
         if blocker is not None:
             return 0.0, blocker
         half_diag = math.sqrt((r.length_m / 2 + abs(r.center_x_m)) ** 2 + (r.width_m / 2) ** 2)
@@ -297,6 +302,7 @@ class World(Participant):
             if blocker is not None:
                 return (k - 1) / n, blocker
             self.pose = candidate
+        self._solids_free = (self.pose, id(self.env), self.env.solids_version)
         return 1.0, None
 
     def step(self, tick: int, bb) -> dict[str, Any]:

@@ -28,18 +28,21 @@ class RangeModel:
         self.min_range_m, self.max_range_m = pick("min_range_m"), pick("max_range_m")
         self.error_rel, self.error_m = pick("error_rel"), pick("error_m")
         self.starts = np.concatenate([[0], np.cumsum([s.n_rays for s in sensors])]).astype(np.int64)
+        i = self.ray_sensor      # each ray's sensor's values, (n_rays,)
+        self._ray_x_m, self._ray_y_m, self._ray_z_m = self.x_m[i], self.y_m[i], self.z_m[i]
+        self._ray_yaw_rad, self._ray_half_aperture_rad = self.yaw_rad[i], self.half_aperture_rad[i]
 
     def rays(self, pose: tuple[float, float, float], uniforms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Ray origins and unit directions (n_rays, 3) in the world for the robot at pose, from n_rays
         uniforms in [0, 1)."""
         x, y, th = pose
         c, s = trig(th)
-        i = self.ray_sensor
-        ox = x + c * self.x_m[i] - s * self.y_m[i]
-        oy = y + s * self.x_m[i] + c * self.y_m[i]
-        angle = th + self.yaw_rad[i] + (2.0 * uniforms - 1.0) * self.half_aperture_rad[i]
-        origins = np.column_stack([ox, oy, self.z_m[i]])
-        directions = np.column_stack([detmath.cos(angle), detmath.sin(angle), np.zeros(self.n_rays)])
+        ox = x + c * self._ray_x_m - s * self._ray_y_m
+        oy = y + s * self._ray_x_m + c * self._ray_y_m
+        angle = th + self._ray_yaw_rad + (2.0 * uniforms - 1.0) * self._ray_half_aperture_rad
+        origins = np.column_stack([ox, oy, self._ray_z_m])
+        sin_a, cos_a = detmath.sincos(angle)
+        directions = np.column_stack([cos_a, sin_a, np.zeros(self.n_rays)])
         return origins, directions
 
     def readings(self, distances: np.ndarray, normals: np.ndarray) -> np.ndarray:
