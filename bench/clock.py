@@ -8,12 +8,20 @@ barrier of as many answering processes measured just before it; `--participants`
 ticks/s against idle participants; `--rust` the same run over Zenoh with 7 counters in Python and with
 7 in Rust (simrob-node-rs), whose difference per tick is what a Rust node saves per step.
 `--png PATH` draws them (bench.figures).
+
+On a loaded machine one pair of runs can disagree by a factor of 2, so the bare barrier and the framework
+over Zenoh run `--repeat` times, alternately: the figures are the medians, the ratio the median of the
+ratios of each pair. Beside ticks/s each reports the CPU time (all its processes: user + system) per tick,
+which depends far less on what else the machine runs.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import queue
+import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -41,38 +49,95 @@ def _idle_scenario(folder: Path, ticks: int, participants: int = ROLES):
     return load_scenario(path)
 
 
-class _Rate:
-    """Ticks per second between the first and the last tick closed (start-up excluded)."""
+def tree_cpu_s() -> float:
+    """CPU seconds (user + system) used so far by this process and by its child processes still running."""
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    total = usage.ru_utime + usage.ru_stime
+    me, hz = os.getpid(), os.sysconf("SC_CLK_TCK")
+    for entry in os.listdir("/proc") if os.path.isdir("/proc") else ():
+        if not entry.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{entry}/stat").read_text()
+        except OSError:
+            continue
+        fields = stat[stat.rindex(")") + 2:].split()  # after the command name: state, ppid, ...
+        if int(fields[1]) == me:
+            total += (int(fields[11]) + int(fields[12])) / hz
+    return total
 
-    def __init__(self) -> None:
+
+class _Rate:
+    """Ticks per second between the first and the last tick closed (start-up excluded), and the CPU time
+    per tick of this process and its children from the second tick closed to tick `end_tick - 2`."""
+
+    def __init__(self, end_tick: int) -> None:
         self.first: float | None = None
         self.last = 0.0
         self.count = 0
+        self.cpu_mark_tick = end_tick - 2
+        self.cpu: list[tuple[int, float]] = []
 
-    def __call__(self, _tick, _grant) -> None:
+    def __call__(self, tick, _grant) -> None:
         now = time.perf_counter()
         if self.first is None:
             self.first = now
         self.last = now
         self.count += 1
+        if self.count == 2 or (tick == self.cpu_mark_tick and self.cpu):
+            self.cpu.append((self.count, tree_cpu_s()))
 
     @property
     def ticks_per_s(self) -> float:
         return (self.count - 1) / (self.last - self.first)
 
+    @property
+    def cpu_ms_per_tick(self) -> float | None:
+        if len(self.cpu) < 2 or self.cpu[-1][0] == self.cpu[0][0]:
+            return None
+        (count0, cpu0), (count1, cpu1) = self.cpu[0], self.cpu[-1]
+        return 1e3 * (cpu1 - cpu0) / (count1 - count0)
+
 
 def framework_inproc(scenario) -> float:
     from bus.inproc import run_scenario
-    rate = _Rate()
+    rate = _Rate(scenario.ticks)
     run_scenario(scenario, on_tick=rate)
     return rate.ticks_per_s
 
 
 def framework_zenoh(scenario, folder: Path, tls: Path | None = None) -> float:
+    return framework_zenoh_run(scenario, folder, tls)["ticks_per_s"]
+
+
+def framework_zenoh_run(scenario, folder: Path, tls: Path | None = None) -> dict:
+    """{ticks_per_s, cpu_ms_per_tick} of the framework over Zenoh (every process of the run)."""
     from bus.launcher import run_zenoh
-    rate = _Rate()
+    rate = _Rate(scenario.ticks)
     run_zenoh(scenario, folder / f"run{len(scenario.role_names)}", "bench-clock", record=False, on_tick=rate, tls=tls)
-    return rate.ticks_per_s
+    return {"ticks_per_s": rate.ticks_per_s, "cpu_ms_per_tick": rate.cpu_ms_per_tick}
+
+
+def alternate(folder: Path, ticks: int, participants: int, repeat: int) -> dict:
+    """The bare barrier and the framework over Zenoh, `repeat` times one after the other: medians of each,
+    the median of the pairs' ratios, and every pair."""
+    scenario = _idle_scenario(folder, ticks, participants)
+    pairs = [(bare_barrier_run(ticks, participants), framework_zenoh_run(scenario, folder)) for _ in range(repeat)]
+    median = statistics.median
+
+    def cpu(runs):
+        values = [r["cpu_ms_per_tick"] for r in runs if r["cpu_ms_per_tick"] is not None]
+        return median(values) if values else None
+
+    bare, zenoh = [b for b, _ in pairs], [z for _, z in pairs]
+    result = {"bare_barrier_ticks_per_s": median(r["ticks_per_s"] for r in bare),
+              "zenoh_ticks_per_s": median(r["ticks_per_s"] for r in zenoh),
+              "zenoh_over_bare": median(z["ticks_per_s"] / b["ticks_per_s"] for b, z in pairs),
+              "bare_barrier_cpu_ms_per_tick": cpu(bare), "zenoh_cpu_ms_per_tick": cpu(zenoh),
+              "pairs": [{"bare_barrier_ticks_per_s": b["ticks_per_s"], "zenoh_ticks_per_s": z["ticks_per_s"],
+                         "bare_barrier_cpu_ms_per_tick": b["cpu_ms_per_tick"],
+                         "zenoh_cpu_ms_per_tick": z["cpu_ms_per_tick"]} for b, z in pairs]}
+    return result
 
 
 def framework_zenoh_tls(scenario, folder: Path) -> float:
@@ -103,14 +168,13 @@ def rust_against_python(folder: Path, ticks: int) -> dict:
             "saved_ms_per_tick": 1000 / python - 1000 / rust}
 
 
-def sweep(folder: Path, ticks: int, counts: tuple[int, ...] = SWEEP) -> list[dict]:
+def sweep(folder: Path, ticks: int, counts: tuple[int, ...] = SWEEP, repeat: int = 1) -> list[dict]:
     """Ticks/s of the framework over Zenoh and of a bare barrier, for each number of participants."""
     rows = []
     for count in counts:
-        bare = bare_barrier(ticks, count)
-        framework = framework_zenoh(_idle_scenario(folder, ticks, count), folder)
-        rows.append({"participants": count, "bare_barrier_ticks_per_s": bare, "zenoh_ticks_per_s": framework,
-                     "zenoh_over_bare": framework / bare})
+        measured = alternate(folder, ticks, count, repeat)
+        measured.pop("pairs")
+        rows.append({"participants": count, **measured})
     return rows
 
 
@@ -130,7 +194,13 @@ def _bare_client(endpoint: str, index: int) -> None:
 
 
 def bare_barrier(ticks: int, participants: int = ROLES) -> float:
-    """One granting process (here) and `participants` answering processes through a plain router (no ACL)."""
+    """Ticks/s of one granting process (here) and `participants` answering processes through a plain router."""
+    return bare_barrier_run(ticks, participants)["ticks_per_s"]
+
+
+def bare_barrier_run(ticks: int, participants: int = ROLES) -> dict:
+    """{ticks_per_s, cpu_ms_per_tick} of one granting process (here, with the router) and `participants`
+    answering processes through a plain router (no ACL)."""
     import zenoh
     from bus.acl import client_config
     from bus.process import free_port, wait_for_port
@@ -173,27 +243,34 @@ def bare_barrier(ticks: int, participants: int = ROLES) -> float:
     while not dones.empty():
         dones.get()
     started = time.perf_counter()
+    cpu_started = tree_cpu_s()
     for tick in range(ticks):
         if tick == 1:
-            started = time.perf_counter()
+            started, cpu_started = time.perf_counter(), tree_cpu_s()
         payload = tick.to_bytes(8, "little")
         grant.put(payload)
         count = 0
         while count < participants:
             if dones.get(timeout=10)[1] == payload:
                 count += 1
-    elapsed = time.perf_counter() - started
+    elapsed, cpu_s = time.perf_counter() - started, tree_cpu_s() - cpu_started
     grant.put(b"stop")
     for client in clients:
         client.wait(10)
     session.close()
     router.close()
-    return (ticks - 1) / elapsed
+    return {"ticks_per_s": (ticks - 1) / elapsed, "cpu_ms_per_tick": 1e3 * cpu_s / (ticks - 1)}
+
+
+def _cpu(ms: float | None, label: str = " CPU per tick") -> str:
+    return f"{ms:.2f} ms{label}" if ms is not None else "-"
 
 
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="simrob bench clock", description=__doc__)
-    parser.add_argument("--ticks", type=int, default=2000)
+    parser.add_argument("--ticks", type=int, default=1000)
+    parser.add_argument("--repeat", type=int, default=3,
+                        help="run the bare barrier and the framework over Zenoh this many times, alternately")
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--png", type=Path, default=None, help="also draw the numbers as a PNG figure here")
     parser.add_argument("--participants", type=int, nargs="*", default=[1, 3, 7, 15, 31],
@@ -211,16 +288,16 @@ def main(argv: list[str]) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         scenario = _idle_scenario(folder, args.ticks)
-        bare = bare_barrier(args.ticks)
-        zenoh_rate = framework_zenoh(scenario, folder)
+        measured = alternate(folder, args.ticks, ROLES, max(1, args.repeat))
+        bare, zenoh_rate = measured["bare_barrier_ticks_per_s"], measured["zenoh_ticks_per_s"]
         tls_rate = framework_zenoh_tls(scenario, folder) if args.tls else None
         inproc = framework_inproc(scenario)
         growth = {n: framework_inproc(_idle_scenario(folder, args.ticks, n)) for n in args.participants}
-        rows = sweep(folder, args.ticks) if args.sweep else []
+        rows = sweep(folder, args.ticks, repeat=max(1, args.repeat)) if args.sweep else []
         rust = rust_against_python(folder, args.ticks) if args.rust else None
-    report = {"participants": ROLES, "ticks": args.ticks, "bare_barrier_ticks_per_s": bare,
-              "zenoh_ticks_per_s": zenoh_rate, "inproc_ticks_per_s": inproc,
-              "zenoh_over_bare": zenoh_rate / bare, "inproc_over_bare": inproc / bare,
+    report = {"participants": ROLES, "ticks": args.ticks, "repeat": len(measured["pairs"]), **measured,
+              "inproc_ticks_per_s": inproc, "inproc_over_bare": inproc / bare,
+              "load_average": os.getloadavg(),
               "inproc_ticks_per_s_by_participants": {str(n): rate for n, rate in growth.items()}}
     if rows:
         report["sweep"] = rows
@@ -234,9 +311,16 @@ def main(argv: list[str]) -> int:
     if args.json:
         print(json.dumps(report))
     else:
-        print(f"lockstep clock, {ROLES} participants doing no work, {args.ticks} ticks")
-        print(f"  bare Zenoh barrier      {bare:9.0f} ticks/s   1.00x")
-        print(f"  framework over Zenoh    {zenoh_rate:9.0f} ticks/s   {zenoh_rate / bare:.2f}x of bare")
+        ratio = report["zenoh_over_bare"]
+        load = " ".join(f"{v:.1f}" for v in report["load_average"])
+        print(f"lockstep clock, {ROLES} participants doing no work, {args.ticks} ticks, medians of "
+              f"{report['repeat']} alternate runs (load average {load})")
+        print(f"  bare Zenoh barrier      {bare:9.0f} ticks/s   1.00x        {_cpu(report['bare_barrier_cpu_ms_per_tick'])}")
+        print(f"  framework over Zenoh    {zenoh_rate:9.0f} ticks/s   {ratio:.2f}x of bare "
+              f"{_cpu(report['zenoh_cpu_ms_per_tick'])}")
+        for pair in report["pairs"]:
+            print(f"    one pair: bare {pair['bare_barrier_ticks_per_s']:6.0f}, framework {pair['zenoh_ticks_per_s']:6.0f} "
+                  f"ticks/s = {pair['zenoh_ticks_per_s'] / pair['bare_barrier_ticks_per_s']:.2f}x")
         if tls_rate is not None:
             print(f"  framework over TLS      {tls_rate:9.0f} ticks/s   {tls_rate / bare:.2f}x of bare, "
                   f"{tls_rate / zenoh_rate:.2f}x of plain")
@@ -250,10 +334,11 @@ def main(argv: list[str]) -> int:
                   f"{rust['rust_ms_per_tick']:.2f} ms per tick   {rust['rust_over_python']:.2f}x of Python")
         if rows:
             print("ticks/s against participants (each beside a bare barrier of as many processes)")
-            print(f"  {'participants':>12} {'bare barrier':>13} {'framework':>10} {'ratio':>6}")
+            print(f"  {'participants':>12} {'bare barrier':>13} {'framework':>10} {'ratio':>6}   CPU ms per tick: bare, framework")
             for r in rows:
                 print(f"  {r['participants']:>12} {r['bare_barrier_ticks_per_s']:>13.0f} "
-                      f"{r['zenoh_ticks_per_s']:>10.0f} {r['zenoh_over_bare']:>5.2f}x")
+                      f"{r['zenoh_ticks_per_s']:>10.0f} {r['zenoh_over_bare']:>5.2f}x   "
+                      f"{_cpu(r['bare_barrier_cpu_ms_per_tick'], '')}, {_cpu(r['zenoh_cpu_ms_per_tick'], '')}")
     return 0
 
 
