@@ -16,7 +16,16 @@ $(STAMP): pyproject.toml constraints.txt
 	$(PY) -m pip install -q --disable-pip-version-check -c constraints.txt -e '.[test]'
 	touch $(STAMP)
 
-setup: $(STAMP)
+# Byte-code of the project's packages and of the venv's: Python reads .pyc files even with
+# PYTHONDONTWRITEBYTECODE set, so the ~8 processes of a run do not each compile the project from
+# source. Quick when nothing changed (a stat per file); part of setup, so of every target that runs code.
+PACKAGES := bus world layers localizer recorder scenarios maps bench
+
+.PHONY: bytecode
+bytecode: $(STAMP)
+	$(PY) -m compileall -q -j 0 $(PACKAGES) $$($(PY) -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])') >/dev/null
+
+setup: $(STAMP) bytecode
 
 demo: setup
 	$(SIMROB) run $(SCENARIO)
@@ -53,22 +62,30 @@ image: base-image
 	docker build --build-arg BASE=$(BASE_IMAGE) -t $(IMAGE) .
 
 # Docker compose: `make compose-up` runs SCENARIO (default trinity) with SEED to its end in containers
-# and records it in runs/<scenario>-s<seed>/ (an earlier recording there is removed first).
+# and records it in runs/<scenario>-s<seed>/ (an earlier recording there is removed first). With TLS=1
+# every link is TLS with mutual authentication: a new CA and certificates for the run in certs/
+# (`make certs`), and docker/compose.tls.yml on top of docker-compose.yml.
 SEED    ?= 1
+TLS     ?=
 COMPOSE ?= $(shell docker compose version >/dev/null 2>&1 && echo "docker compose" || echo docker-compose)
-COMPOSE_ENV := SCENARIO=$(SCENARIO) SEED=$(SEED) UID=$$(id -u) GID=$$(id -g)
+COMPOSE_ENV := SCENARIO=$(SCENARIO) SEED=$(SEED) UID=$$(id -u) GID=$$(id -g) $(if $(TLS),TLS_DIR=$(CURDIR)/certs)
+COMPOSE_FILES := -f docker-compose.yml $(if $(TLS),-f docker/compose.tls.yml)
 
-.PHONY: secrets compose-up compose-down
+.PHONY: secrets certs compose-up compose-down
 
 secrets: setup
 	$(PY) docker/make_secrets.py --scenario $(SCENARIO) --out secrets
 
+# The router's certificate names `router`, the host name compose gives it.
+certs: setup
+	$(SIMROB) certs --scenario $(SCENARIO) --out certs --router-host router
+
 # Role services the scenario has no role for are scaled to 0 (docker/compose_scale.py).
-compose-up: secrets image
+compose-up: secrets $(if $(TLS),certs) image
 	scale="$$($(PY) docker/compose_scale.py --scenario $(SCENARIO))" \
 	  && mkdir -p runs/$(SCENARIO)-s$(SEED) \
 	  && rm -f runs/$(SCENARIO)-s$(SEED)/run*.mcap runs/$(SCENARIO)-s$(SEED)/run.json \
-	  && $(COMPOSE_ENV) $(COMPOSE) up $$scale --abort-on-container-exit --exit-code-from conductor
+	  && $(COMPOSE_ENV) $(COMPOSE) $(COMPOSE_FILES) up $$scale --abort-on-container-exit --exit-code-from conductor
 
 compose-down:
-	$(COMPOSE_ENV) $(COMPOSE) down -v
+	$(COMPOSE_ENV) $(COMPOSE) $(COMPOSE_FILES) down -v

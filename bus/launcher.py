@@ -11,7 +11,7 @@ from typing import Callable
 
 from bus.acl import OPERATOR, ROUTER_USER, Credentials
 from bus.conductor import RECORDER
-from bus.errors import SimulationError
+from bus.errors import ScenarioError, SimulationError
 from bus.foreign import is_rust, rust_node_command
 from bus.inproc import RunResult
 from bus.process import free_port, run_conductor, wait_for_port
@@ -21,6 +21,8 @@ from bus.scenario import Scenario
 STOP_GRACE_S = 10.0
 ROUTER_START_S = 20.0  # the router listens within this, or the run fails
 STACK_FILE = "stack.json"
+EXIT_BAD_INPUT = 2  # simrob's exit code when a scenario or an option is wrong (a role process's check failed)
+ERROR_PREFIX = "simrob: error: "
 
 
 def terminate(process: subprocess.Popen, grace_s: float) -> None:
@@ -174,6 +176,23 @@ class LocalStack:
                     times[name] = json.loads(line[len(f"{name}: {LOG_PREFIX}"):])
         return times
 
+    def raise_for_bad_input(self) -> None:
+        """Raise the ScenarioError of a process that left with EXIT_BAD_INPUT (its role's check failed), from
+        the error line of its log."""
+        for name, process in self.processes.items():
+            if process.poll() != EXIT_BAD_INPUT:
+                continue
+            log = self.logs / f"{name}.log"
+            lines = log.read_text(errors="replace").splitlines() if log.is_file() else []
+            errors = [line[len(ERROR_PREFIX):] for line in lines if line.startswith(ERROR_PREFIX)]
+            parts = errors[-1].split(": ", 2) if errors else []
+            if len(parts) == 3:
+                problem, _, fix = parts[2].removesuffix(")").partition(" (fix: ")
+                if not fix:
+                    problem = parts[2]
+                raise ScenarioError(*parts[:2], f"{problem} (found by {name}'s process, see {log})", fix)
+            raise ScenarioError(str(log), name, f"{name}'s process found bad input: {errors[-1] if errors else 'no message'}")
+
     def failed_roles(self) -> dict[str, int]:
         return {name: p.returncode for name, p in self.processes.items()
                 if name != "router" and p.returncode not in (0, None)}
@@ -184,7 +203,9 @@ def run_zenoh(scenario: Scenario, run_dir: Path, run_id: str, record: bool, miss
               impl_overrides: dict[str, str] | None = None, while_starting: Callable[[], None] | None = None) -> RunResult:
     """Run `scenario` as separate processes over a local Zenoh router; raises SimulationError on failure.
     `tls`: a certificate folder (`simrob certs`) for TLS links with mutual authentication. `while_starting`:
-    work done while the processes start (the scenario's checks); what it raises stops them all at once."""
+    work done while the processes start (checks no role process makes); what it raises stops them all at
+    once, as does a role process that leaves with EXIT_BAD_INPUT (its own role's check failed: its error
+    is raised here)."""
     stack = LocalStack(scenario, run_dir, run_id, record, tls=tls, impl_overrides=impl_overrides)
     started = time.perf_counter()
     try:
@@ -197,8 +218,12 @@ def run_zenoh(scenario: Scenario, run_dir: Path, run_id: str, record: bool, miss
         except Exception:
             stack.stop(grace_s=0.0)  # nothing was granted yet: nothing to finish
             raise
-        summary = run_conductor(scenario, stack.endpoint, run_id, stack.secrets, record, missing_timeout_s,
-                                on_tick=on_tick, taps=extra_sinks, tls=stack.tls)
+        try:
+            summary = run_conductor(scenario, stack.endpoint, run_id, stack.secrets, record, missing_timeout_s,
+                                    on_tick=on_tick, taps=extra_sinks, tls=stack.tls, abort=stack.raise_for_bad_input)
+        except ScenarioError:
+            stack.stop(grace_s=0.0)  # a role's check failed: nothing was granted
+            raise
     finally:
         stack.stop()
     wall_s = time.perf_counter() - started

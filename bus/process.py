@@ -18,9 +18,9 @@ from bus.timing import LOG_PREFIX
 from bus.zenoh_transport import ZenohTransport
 from bus.scenario import Scenario
 
-
 TAKEOVER_TIMEOUT_S = 60.0
 CONNECT_TIMEOUT_S = 30.0  # a role started beside its router waits this long for it to listen
+ABORT_CHECK_S = 0.5  # how often the conductor's loop asks its abort()
 DUPLICATE_GIVE_UP_S = 10.0  # a second instance of a role waits this long for the first to go, then leaves
 
 
@@ -109,9 +109,10 @@ def run_recorder(endpoint: str, run_id: str, credentials: Path | None, open_sink
 
 def run_conductor(scenario: Scenario, endpoint: str, run_id: str, credentials: Path | None, record: bool,
                   missing_timeout_s: float, on_tick=None, taps: list[TickSink] | None = None,
-                  state_path: Path | None = None, tls: Path | None = None) -> RunSummary:
+                  state_path: Path | None = None, tls: Path | None = None, abort=None) -> RunSummary:
     """Conduct the run over Zenoh until it ends (or aborts); returns its summary. `taps` follow every
-    closed tick from here (a viewer) without holding the run up."""
+    closed tick from here (a viewer) without holding the run up. `abort()` is called on the conductor's
+    loop every ABORT_CHECK_S: what it raises ends the run there (the session closed first)."""
     transport = connect(endpoint, CONDUCTOR, credentials, tls=tls)
     tap = RecordNode(RunKeys(run_id), transport, list(taps), checkpoints=False, lockstep=False) if taps else None
     if tap:
@@ -122,7 +123,20 @@ def run_conductor(scenario: Scenario, endpoint: str, run_id: str, credentials: P
                           missing_timeout_s=missing_timeout_s, on_finish=summaries.append, on_tick=on_tick,
                           state_path=state_path)
     conductor.start()
-    transport.loop.run(until=lambda: bool(summaries))
+
+    aborts_checked = [time.monotonic()]
+
+    def finished() -> bool:  # called for every event: abort() at most every ABORT_CHECK_S
+        if abort is not None and time.monotonic() - aborts_checked[0] >= ABORT_CHECK_S:
+            aborts_checked[0] = time.monotonic()
+            abort()
+        return bool(summaries)
+
+    try:
+        transport.loop.run(until=finished)
+    except BaseException:
+        transport.close()
+        raise
     if tap:
         transport.loop.drain()
         for sink in tap.sinks:

@@ -8,7 +8,6 @@ from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-import tcod.path
 
 from bus.errors import ScenarioError
 from maps.grid import OccupancyGrid
@@ -72,6 +71,7 @@ def astar(blocked: np.ndarray, start: tuple[int, int], goal: tuple[int, int], he
     Dijkstra). The start cell is the root even when blocked. The search runs on the bounding box of the
     free cells, start and goal (the pre-plan's region route is usually far smaller than the map).
     Integer arithmetic and one binary heap: the same cells on every CPU and every run."""
+    import tcod.path  # here: only the planner's process searches (libtcod and cffi: a quarter of a role's imports)
     free = np.logical_not(blocked)
     rows, cols = np.flatnonzero(free.any(axis=1)), np.flatnonzero(free.any(axis=0))
     if rows.size == 0:

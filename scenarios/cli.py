@@ -27,7 +27,7 @@ def default_run_id(scenario) -> str:
 
 
 def _clear_recording(run_dir: Path) -> None:
-    for old in list(run_dir.glob("run*.mcap")) + [run_dir / "run.json", run_dir / "run.rrd"]:
+    for old in list(run_dir.glob("run*.mcap")) + list(run_dir.glob("run*.mcap.pending")) + [run_dir / "run.json", run_dir / "run.rrd"]:
         if old.is_file():
             old.unlink()
 
@@ -49,7 +49,7 @@ def cmd_run(args) -> int:
     from bus.launcher import run_zenoh
     from scenarios.loader import check_roles
 
-    zenoh = args.transport == "zenoh"  # over zenoh the roles' checks run while the processes start
+    zenoh = args.transport == "zenoh"  # over zenoh each role's process checks its own role as it starts
     scenario = _scenario(args, check=() if zenoh else None)
     overrides = _impl_overrides(scenario, args.impl, args.transport)
     run_id = args.run_id or default_run_id(scenario)
@@ -77,7 +77,7 @@ def cmd_run(args) -> int:
         else:
             result = run_zenoh(scenario, run_dir, run_id, record, missing_timeout_s=args.timeout, on_tick=on_tick,
                                extra_sinks=viewer, tls=_tls_dir(args), impl_overrides=overrides,
-                               while_starting=lambda: check_roles(scenario))
+                               while_starting=lambda: check_roles(scenario, _rust_roles(scenario, overrides)))
     finally:
         stop_progress()
     report = result.as_dict()
@@ -130,6 +130,13 @@ def cmd_run(args) -> int:
             print(f"  recording    {report['recording']}" + (f"   view: simrob view {run_dir}" if "rrd" in report else ""))
         print(f"  fingerprint  {result.fingerprint}")
     return EXIT_OK
+
+
+def _rust_roles(scenario, overrides: dict[str, str]) -> list[str]:
+    """The roles of a run that run in Rust: their processes make no Python check, so `simrob run` makes it
+    (every other role's process checks its own role, and the launcher stops the run on its error)."""
+    from bus.foreign import is_rust
+    return [spec.name for spec in scenario.roles if is_rust(overrides.get(spec.name, spec.impl))]
 
 
 def _impl_overrides(scenario, items: list[str], transport: str) -> dict[str, str]:

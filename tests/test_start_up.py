@@ -1,5 +1,6 @@
 """Start-up of a distributed run: a role's process loads the scenario checking only its own role, and does
-not import the heavy libraries (trimesh and Embree, ezdxf, scipy, matplotlib, Rerun) its role does not use."""
+not import the heavy libraries (trimesh and Embree, ezdxf, scipy, matplotlib, Rerun, libtcod, YAML and PIL)
+its role does not use."""
 from __future__ import annotations
 
 import json
@@ -13,7 +14,7 @@ from bus.errors import ScenarioError
 from scenarios.loader import load_scenario
 from tests.dispatch import REPO
 
-HEAVY = ("trimesh", "embreex", "ezdxf", "scipy", "matplotlib", "rerun")
+HEAVY = ("trimesh", "embreex", "ezdxf", "scipy", "matplotlib", "rerun", "tcod", "yaml", "PIL")
 PROBE = r"""
 import json, sys
 from scenarios.loader import load_scenario
@@ -62,8 +63,9 @@ def test_the_command_line_of_a_role_process_imports_no_plotting_library():
 
 
 def test_a_zenoh_run_checks_its_roles_while_the_processes_start_and_stops_them_on_bad_input(tmp_path):
-    """The launcher's checks run beside the starting router and roles; a failed one is still a ScenarioError
-    (exit 2, naming the field) and leaves no router listening."""
+    """Each role's process checks its own role as it starts (the launcher does not check them again); a
+    failed check is still a ScenarioError of `simrob run` (exit 2, naming the field and the process's log)
+    and leaves no router listening."""
     from bus.process import wait_for_port
     folder = tmp_path / "trinity"
     shutil.copytree(REPO / "scenarios" / "trinity", folder)
@@ -73,7 +75,8 @@ def test_a_zenoh_run_checks_its_roles_while_the_processes_start_and_stops_them_o
                            "--out", str(tmp_path / "runs"), "--no-rrd"], capture_output=True, text=True,
                           timeout=240, cwd=REPO)
     assert done.returncode == 2, done.stderr
-    assert "world.plan" in done.stderr
+    assert "world.plan" in done.stderr and "found by world's process" in done.stderr
+    assert "world.log" in done.stderr and "(fix: check the path" in done.stderr
     stack = json.loads(next((tmp_path / "runs").glob("*/stack.json")).read_text())
     assert (tmp_path / "runs" / stack["run_id"] / "logs" / "router.log").is_file()  # it had started
     assert not wait_for_port("127.0.0.1", int(stack["endpoint"].rsplit(":", 1)[1]), 0.5)
