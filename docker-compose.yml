@@ -5,6 +5,10 @@
 #   docker compose up --abort-on-container-exit --exit-code-from conductor
 #   docker-compose up --abort-on-container-exit --exit-code-from conductor    # Compose v1
 #
+# Over TLS links (mutual authentication, the passwords kept on top) add docker/compose.tls.yml and
+# TLS_DIR, the certificate folder of `simrob certs --scenario S --out DIR --router-host router`
+# (`make compose-up TLS=1` does both).
+#
 # Variables (environment or .env): SCENARIO (default trinity), SEED (1), TICKS (the scenario's),
 # RUN_ID (<scenario>-s<seed>), IMAGE (simrob:latest), SECRETS_DIR (./secrets), RUNS_DIR (./runs),
 # UID and GID (1000: the owner of the files the recorder writes to RUNS_DIR/<run id>/).
@@ -28,12 +32,17 @@ x-simrob: &simrob
     TICKS: ${TICKS:-}
     RUN_ID: ${RUN_ID:-}
   # The shell adds the run's options to the arguments (scenario, seed, ticks, run id; --out for the
-  # recorder). With LINGER set (roles, recorder), a clean exit is followed by a wait for compose's stop.
+  # recorder). With TLS_CERTS set (docker/compose.tls.yml) every tcp/ endpoint becomes tls/ and
+  # --tls TLS_CERTS is added. With LINGER set (roles, recorder), a clean exit is followed by a wait
+  # for compose's stop.
   entrypoint:
     - sh
     - -c
     - &run_options >-
       RUN="$${RUN_ID:-$$SCENARIO-s$$SEED}";
+      if [ -n "$${TLS_CERTS:-}" ]; then
+      for a; do shift; case "$$a" in tcp/*) a="tls/$${a#tcp/}";; esac; set -- "$$@" "$$a"; done;
+      set -- "$$@" --tls "$$TLS_CERTS"; fi;
       set -- "$$@" --scenario "$$SCENARIO" --seed "$$SEED" --run-id "$$RUN" $${TICKS:+--ticks "$$TICKS"}
       $${OUT_DIR:+--out "$$OUT_DIR/$$RUN"};
       if [ -z "$${LINGER:-}" ]; then exec simrob "$$@"; fi;

@@ -127,6 +127,9 @@ def check_certificate(folder: Path, user: str, now: datetime.datetime | None = N
     from cryptography.hazmat.primitives import serialization
 
     now = now or _utc_now()
+    if not folder.is_dir():
+        raise ScenarioError(str(folder), f"user {user}", "no such certificate folder" if not folder.exists()
+                            else "not a folder (--tls takes the folder of `simrob certs`)", FIX)
     ca_file, cert_file, key_file = folder / CA_FILE, cert_path(folder, user), key_path(folder, user)
     try:
         ca = x509.load_pem_x509_certificate(_read(ca_file, user, "root certificate"))

@@ -133,6 +133,18 @@ def test_the_cli_refuses_an_expired_certificate_before_connecting(tmp_path):
     assert plain.returncode == 2 and "tls/HOST:PORT" in plain.stderr, plain.stderr
 
 
+
+@pytest.mark.parametrize("command", ["node", "router"])
+def test_a_missing_certificate_folder_is_named_with_the_fix_before_connecting(tmp_path, command):
+    folder = tmp_path / "no-certs"
+    where = ("node", "alpha", "--connect", "tls/127.0.0.1:9") if command == "node" else \
+        ("router", "--listen", "tls/127.0.0.1:9", "--credentials", str(tmp_path / "none.txt"))
+    result = run_cli(*where, "--scenario", SCENARIO, "--tls", str(folder))
+    assert result.returncode == 2, result.stderr
+    assert f"{folder}: user " in result.stderr and "no such certificate folder" in result.stderr
+    assert "simrob certs --scenario S --out DIR" in result.stderr
+    assert not folder.exists()
+
 @pytest.fixture(scope="module")
 def tls_router(certs, tmp_path_factory):
     """A run's router with --tls on loopback (no run going): yields the stack."""
