@@ -165,6 +165,24 @@ class LocalStack:
         if router is not None:
             terminate(router, 5.0)
 
+    def abort(self, grace_s: float = 2.0) -> None:
+        """SIGTERM every process at once (a run whose conductor failed cannot finish: none is waited for),
+        SIGKILL what has not left after grace_s, the router last."""
+        roles = [p for name, p in self.processes.items() if name != "router"]
+        for process in roles:
+            if process.poll() is None:
+                process.terminate()
+        deadline = time.monotonic() + grace_s
+        for process in roles:
+            try:
+                process.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+        router = self.processes.get("router")
+        if router is not None:
+            terminate(router, 5.0)
+
     def tick_times(self) -> dict[str, dict]:
         """Each process's TickTimes, from the line it logged when it left (a process that logged none is left out)."""
         times = {}
@@ -221,8 +239,8 @@ def run_zenoh(scenario: Scenario, run_dir: Path, run_id: str, record: bool, miss
         try:
             summary = run_conductor(scenario, stack.endpoint, run_id, stack.secrets, record, missing_timeout_s,
                                     on_tick=on_tick, taps=extra_sinks, tls=stack.tls, abort=stack.raise_for_bad_input)
-        except ScenarioError:
-            stack.stop(grace_s=0.0)  # a role's check failed: nothing was granted
+        except BaseException:
+            stack.abort()  # a role's check failed, the conductor failed or Ctrl-C: no grant will come
             raise
     finally:
         stack.stop()
