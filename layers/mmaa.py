@@ -200,10 +200,10 @@ class ChangeMonitor:
         self.next_id = 0
         self.version = 0
         self.ops: list[dict] = []
-        self._pieces = [np.zeros(max(1, int(np.ceil(self._length(w) / config.piece_m))), dtype=np.int64)
-                        for w in self.walls]
-        self._gone = [np.zeros(p.shape[0], dtype=bool) for p in self._pieces]
-        self._seen = [np.zeros(p.shape[0], dtype=np.int64) for p in self._pieces]
+        sizes = [max(1, int(np.ceil(self._length(w) / config.piece_m))) for w in self.walls]
+        self._piece_starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        self._set_pieces(np.zeros((2, int(self._piece_starts[-1])), dtype=np.int64),
+                         np.zeros(int(self._piece_starts[-1]), dtype=bool))
         segs = [w.segments() for w in self.walls]
         self._wall_segments = np.vstack(segs) if segs else np.zeros((0, 4))
         self._segment_wall = np.concatenate([np.full(s.shape[0], i) for i, s in enumerate(segs)]) if segs \
@@ -214,6 +214,15 @@ class ChangeMonitor:
         self._wall_length = np.array([self._length(w) for w in self.walls])
         ends = self._wall_segments.reshape(-1, 2)
         self._bounds_m = (ends.min(axis=0), ends.max(axis=0)) if ends.shape[0] else (np.zeros(2), np.zeros(2))
+
+    def _set_pieces(self, counts: np.ndarray, gone: np.ndarray) -> None:
+        """The wall pieces' (2, p) int64 evidence and confirmations and (p,) bool gone, wall after wall;
+        `_pieces`, `_seen` and `_gone` are each wall's views of them."""
+        self._piece_counts, self._piece_gone = counts, gone
+        walls = list(zip(self._piece_starts[:-1].tolist(), self._piece_starts[1:].tolist()))
+        self._pieces = [counts[0, a:b] for a, b in walls]
+        self._seen = [counts[1, a:b] for a, b in walls]
+        self._gone = [gone[a:b] for a, b in walls]
 
     @staticmethod
     def _length(wall: Wall) -> float:
@@ -513,31 +522,39 @@ class ChangeMonitor:
                 "removed": list(self.removed)}
 
     def state(self) -> dict[str, Any]:
-        return {"readings": self.readings, "live": self.live, "live_life": self.live_life,
-                "live_hits": self.live_hits, "live_range": self.live_range, "definitive": self.definitive,
-                "def_hits": self.def_hits, "def_range": self.def_range, "def_misses": self.def_misses,
-                "def_since": self.def_since, "next_id": self.next_id, "version": self.version,
-                "removed": list(self.removed), "pieces": list(self._pieces), "gone": list(self._gone),
-                "seen": list(self._seen),
+        """The lists as a few arrays (a checkpoint encodes it every tick): `live` (n, 3) x, y, range m and
+        `live_counts` (n, 2) life, hits; `definitive` (m, 3) x, y, range m and `def_counts` (m, 3) hits,
+        misses, since; `pieces` (2, p) evidence and confirmations and `gone` (p,) of every wall piece,
+        wall after wall."""
+        return {"readings": self.readings,
+                "live": np.column_stack([self.live, self.live_range]),
+                "live_counts": np.column_stack([self.live_life, self.live_hits]),
+                "definitive": np.column_stack([self.definitive, self.def_range]),
+                "def_counts": np.column_stack([self.def_hits, self.def_misses, self.def_since]),
+                "next_id": self.next_id, "version": self.version, "removed": list(self.removed),
+                "pieces": self._piece_counts, "gone": self._piece_gone,
                 "inserted": [{"id": p.id, "points_m": p.points_m, "source_m": p.source_m, "evidence": p.evidence}
                              for p in self.inserted]}
 
     def restore(self, state: dict[str, Any]) -> None:
+        """Continue from a `state()` value; raises ValueError when its pieces do not fit these walls."""
         self.readings = int(state["readings"])
-        self.live = np.array(state["live"], dtype=np.float64).reshape(-1, 2)
-        self.live_life = np.array(state["live_life"], dtype=np.int64)
-        self.live_hits = np.array(state["live_hits"], dtype=np.int64)
-        self.live_range = np.array(state["live_range"], dtype=np.float64)
-        self.def_hits = np.array(state["def_hits"], dtype=np.int64)
-        self.def_range = np.array(state["def_range"], dtype=np.float64)
-        self.definitive = np.array(state["definitive"], dtype=np.float64).reshape(-1, 2)
-        self.def_misses = np.array(state["def_misses"], dtype=np.int64)
-        self.def_since = np.array(state["def_since"], dtype=np.int64)
+        live = np.array(state["live"], dtype=np.float64).reshape(-1, 3)
+        live_counts = np.array(state["live_counts"], dtype=np.int64).reshape(-1, 2)
+        self.live, self.live_range = live[:, 0:2].copy(), live[:, 2].copy()
+        self.live_life, self.live_hits = live_counts[:, 0].copy(), live_counts[:, 1].copy()
+        definitive = np.array(state["definitive"], dtype=np.float64).reshape(-1, 3)
+        def_counts = np.array(state["def_counts"], dtype=np.int64).reshape(-1, 3)
+        self.definitive, self.def_range = definitive[:, 0:2].copy(), definitive[:, 2].copy()
+        self.def_hits, self.def_misses, self.def_since = (def_counts[:, k].copy() for k in range(3))
         self.next_id, self.version = int(state["next_id"]), int(state["version"])
         self.removed = list(state["removed"])
-        self._pieces = [np.array(p, dtype=np.int64) for p in state["pieces"]]
-        self._gone = [np.array(g, dtype=bool) for g in state["gone"]]
-        self._seen = [np.array(g, dtype=np.int64) for g in state["seen"]]
+        counts = np.array(state["pieces"], dtype=np.int64)
+        gone = np.array(state["gone"], dtype=bool)
+        if counts.shape != self._piece_counts.shape or gone.shape != self._piece_gone.shape:
+            raise ValueError(f"MMAA state fields pieces {counts.shape} and gone {gone.shape} do not fit these walls' "
+                             f"{self._piece_counts.shape} and {self._piece_gone.shape}: a checkpoint of another map")
+        self._set_pieces(counts, gone)
         self.inserted = [Inserted(p["id"], np.array(p["points_m"], dtype=np.float64).reshape(-1, 2),
                                   np.array(p["source_m"], dtype=np.float64).reshape(-1, 2), int(p["evidence"]))
                          for p in state["inserted"]]

@@ -198,7 +198,7 @@ class World(Participant):
     def state(self) -> dict[str, Any]:
         return {"pose": list(self.pose), "actuator": list(self.actuator), "command_tick": self.command_tick,
                 "contact": self.contact, "count": self.count, "dropped": self.dropped,
-                "edits": [dict(e) for e in self.edits], "rng": self.ctx.rng.state()}
+                "edits": [dict(e) for e in self.edits], "rng": self.ctx.rng.packed_state()}
 
     def restore(self, state: dict[str, Any]) -> None:
         self._reset()
@@ -210,7 +210,9 @@ class World(Participant):
         self.contact = str(state["contact"])
         self.count = int(state["count"])
         self.dropped = int(state["dropped"])
-        self.ctx.rng.restore(state["rng"])
+        rng = dict(state["rng"])                 # the ring as packed_state() gives it, a (250,) uint32 array
+        rng["ring"] = [int(word) for word in rng["ring"]]
+        self.ctx.rng.restore(rng)
 
     # inputs ------------------------------------------------------------------------------------
     def _apply_edit(self, event: dict[str, Any]) -> bool:
