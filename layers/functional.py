@@ -21,7 +21,6 @@ from layers.mida import TargetIndicator
 from layers.mmaa import ChangeMonitor, MMAAConfig
 from layers.mmpt import RegionMonitor
 from localizer.config import sensor_layout
-from localizer.sensor_model import sensor_origins
 from maps.scenario import load_maps
 from scenarios.robot import Fields, robot_config
 
@@ -311,17 +310,18 @@ class Functional(Participant):
 
     def _monitor(self, estimate: tuple, bb: Snapshot, ranges: np.ndarray | None) -> None:
         """MMAA's reading of this tick: the filtered points, and free space along every sensor."""
-        pose = np.array([estimate[:3]], dtype=np.float64)
-        ox, oy = sensor_origins(pose, self.layout)
-        origins = np.column_stack([ox[0], oy[0]])
+        x, y, theta = estimate[:3]
+        s, c = detmath.sincos(theta)                # localizer.sensor_model.sensor_origins for one pose
+        lx, ly = self.layout.x_m, self.layout.y_m
+        origins = np.column_stack([x + c * lx - s * ly, y + s * lx + c * ly])
         if bb.changed(self.config.key("filtered_key")):
             filtered = self._filtered(bb.get(self.config.key("filtered_key")))
             if filtered is not None:
                 sensors, readings, points, longer = filtered
                 self.mmaa.observe(points, longer, origins[sensors], self.layout.max_m[sensors], readings)
         if ranges is not None:
-            angle = estimate[2] + self.layout.yaw_rad
-            direction = np.column_stack([detmath.cos(angle), detmath.sin(angle)])
+            sin_a, cos_a = detmath.sincos(theta + self.layout.yaw_rad)
+            direction = np.column_stack([cos_a, sin_a])
             usable = np.isfinite(ranges)
             self.mmaa.carve(origins[usable], direction[usable], ranges[usable], self.layout.max_m[usable],
                             self.layout.aperture_rad[usable])

@@ -200,6 +200,7 @@ class ChangeMonitor:
         self.next_id = 0
         self.version = 0
         self.ops: list[dict] = []
+        self._half_tan_of: tuple[bytes | None, np.ndarray] = (None, np.zeros(0))
         sizes = [max(1, int(np.ceil(self._length(w) / config.piece_m))) for w in self.walls]
         self._piece_starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
         self._set_pieces(np.zeros((2, int(self._piece_starts[-1])), dtype=np.int64),
@@ -210,7 +211,10 @@ class ChangeMonitor:
             else np.zeros(0, dtype=np.int64)
         d = self._wall_segments[:, 2:4] - self._wall_segments[:, 0:2]
         self._segment_length = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
-        self._first_segment = np.searchsorted(self._segment_wall, np.arange(len(self.walls)))
+        self._segment_dx, self._segment_dy = d[:, 0].copy(), d[:, 1].copy()
+        first_segment = np.searchsorted(self._segment_wall, np.arange(len(self.walls)))
+        self._segment_offset = np.array([float(self._segment_length[first_segment[w]:i].sum())   # along its wall, m
+                                         for i, w in enumerate(self._segment_wall.tolist())], dtype=np.float64)
         self._wall_length = np.array([self._length(w) for w in self.walls])
         ends = self._wall_segments.reshape(-1, 2)
         self._bounds_m = (ends.min(axis=0), ends.max(axis=0)) if ends.shape[0] else (np.zeros(2), np.zeros(2))
@@ -319,17 +323,23 @@ class ChangeMonitor:
             return
         hits = ok & (ranges_m < max_m)
         self._confirm(origins_m[hits], angles_cos_sin[hits], ranges_m[hits])
-        if aperture_rad is None:
-            half = np.zeros(ranges_m.shape[0])
-        else:
-            a = 0.5 * np.asarray(aperture_rad, dtype=np.float64)
-            half = detmath.sin(a) / detmath.cos(a)
+        half = np.zeros(ranges_m.shape[0]) if aperture_rad is None else self._half_tan(aperture_rad)
         cones = (origins_m[ok], angles_cos_sin[ok], reach[ok], half[ok])
         if self.live.shape[0]:
             self._keep_live(~self._in_cones(self.live, self.live_range, *cones))
         if self.definitive.shape[0]:
             self.def_misses = self.def_misses + self._in_cones(self.definitive, self.def_range, *cones)
             self._keep_definitive(self.def_misses < c.carve_misses)
+
+    def _half_tan(self, aperture_rad: np.ndarray) -> np.ndarray:
+        """(s,) tan of half of each aperture (rad), remembered for the last apertures asked (a sensor's
+        aperture does not change from one reading to the next)."""
+        a = 0.5 * np.asarray(aperture_rad, dtype=np.float64)
+        key = a.tobytes()
+        if self._half_tan_of[0] != key:
+            s, c = detmath.sincos(a)
+            self._half_tan_of = (key, s / c)
+        return self._half_tan_of[1]
 
     def _in_cones(self, points: np.ndarray, seen_from_m: np.ndarray, origins: np.ndarray, directions: np.ndarray,
                   reach_m: np.ndarray, half_tan: np.ndarray) -> np.ndarray:
@@ -368,8 +378,8 @@ class ChangeMonitor:
     def _see_through(self, origins_m: np.ndarray, hits_m: np.ndarray) -> None:
         """Readings longer than the map (origins to hits, (r, 2) each): evidence against the wall pieces and
         inserted polygons they cross (not near a wall's ends, not at a grazing angle)."""
-        for _, wall, piece in self._wall_crossings(origins_m, hits_m, ends=True, grazing=True):
-            self._pieces[wall][piece] += 1
+        pieces = self._wall_crossings(origins_m, hits_m, ends=True, grazing=True)
+        np.add.at(self._piece_counts[0], pieces, 1)
         for poly in self.inserted:
             ring = np.vstack([poly.points_m, poly.points_m[:1]])
             hit, _, _, _ = crossings(origins_m, hits_m, ring[:-1], ring[1:])
@@ -381,41 +391,55 @@ class ChangeMonitor:
         margin = self.config.carve_margin_m
         reach = ranges_m + margin
         a, b = origins_m, origins_m + directions * reach[:, None]
-        near_end = lambda t: t * reach[:, None] >= (ranges_m - margin)[:, None]   # noqa: E731
-        for r, wall, piece in self._wall_crossings(a, b, ends=False, grazing=False, at_end=near_end):
-            self._seen[wall][piece] += 1
+        near_end = lambda t, rays: t * reach[rays] >= (ranges_m - margin)[rays]   # noqa: E731
+        pieces = self._wall_crossings(a, b, ends=False, grazing=False, at_end=near_end)
+        np.add.at(self._piece_counts[1], pieces, 1)
         for poly in self.inserted:
             ring = np.vstack([poly.points_m, poly.points_m[:1]])
             hit, _, t, _ = crossings(a, b, ring[:-1], ring[1:])
-            poly.evidence -= int((hit & near_end(t)).any(axis=1).sum())
+            poly.evidence -= int((hit & (t * reach[:, None] >= (ranges_m - margin)[:, None])).any(axis=1).sum())
 
-    def _wall_crossings(self, a: np.ndarray, b: np.ndarray, ends: bool, grazing: bool, at_end=None):
-        """(ray, wall, piece) of every crossing of the rays a -> b with the mapped walls, ray order then
-        segment order; `ends` skips crossings within end_margin_m of a wall's ends, `grazing` those at a
-        sine below min_crossing_sine, `at_end(t)` keeps only the (r, s) positions t along the ray it allows."""
+    def _wall_crossings(self, a: np.ndarray, b: np.ndarray, ends: bool, grazing: bool, at_end=None
+                        ) -> np.ndarray:
+        """The flat piece index (int64) of every crossing of the rays a -> b with the mapped walls,
+        ray order then segment order; `ends` skips crossings within end_margin_m of a wall's ends, `grazing`
+        those at a sine below min_crossing_sine, `at_end(t, rays)` keeps only the positions t along the rays
+        (indices `rays`) it allows. The operations of `crossings` on each pair, the sine and the end test
+        only where the ray crosses."""
         c = self.config
         if self._wall_segments.shape[0] == 0 or a.shape[0] == 0:
-            return []
+            return np.zeros(0, dtype=np.int64)
         seg = self._wall_segments
-        hit, u, t, sine = crossings(a, b, seg[:, 0:2], seg[:, 2:4])
+        r = b - a
+        s0, s1 = self._segment_dx[None, :], self._segment_dy[None, :]
+        r0, r1 = r[:, 0:1], r[:, 1:2]
+        denom = r0 * s1 - r1 * s0
+        qx = seg[None, :, 0] - a[:, 0:1]
+        qy = seg[None, :, 1] - a[:, 1:2]
+        nonzero = denom != 0
+        safe = np.where(nonzero, denom, 1.0)
+        t_ray = (qx * s1 - qy * s0) / safe
+        u_seg = (qx * r1 - qy * r0) / safe
+        hit = nonzero & (t_ray >= 0) & (t_ray <= 1) & (u_seg >= 0) & (u_seg <= 1)
+        rays, segs = np.nonzero(hit)
+        if rays.size == 0:
+            return np.zeros(0, dtype=np.int64)
+        keep = np.ones(rays.size, dtype=bool)
         if grazing:
-            hit &= sine >= c.min_crossing_sine
+            ray_norm = np.sqrt(r[rays, 0] * r[rays, 0] + r[rays, 1] * r[rays, 1])
+            norms = ray_norm * self._segment_length[segs]
+            keep &= np.abs(denom[rays, segs]) / np.where(norms > 0, norms, 1.0) >= c.min_crossing_sine
         if at_end is not None:
-            hit &= at_end(t)
-        out = []
-        for r, s in zip(*np.nonzero(hit)):
-            wall = int(self._segment_wall[s])
-            along = self._along(wall, int(s), float(u[r, s]))
-            if ends and (along < c.end_margin_m or along > self._wall_length[wall] - c.end_margin_m):
-                continue
-            out.append((int(r), wall, min(int(along / c.piece_m), self._pieces[wall].shape[0] - 1)))
-        return out
-
-    def _along(self, wall: int, segment: int, u: float) -> float:
-        """The distance along wall `wall` of position u on its global segment `segment`."""
-        k = segment - int(self._first_segment[wall])
-        lengths = self._segment_length[self._first_segment[wall]:]
-        return float(lengths[:k].sum()) + u * float(lengths[k])
+            keep &= at_end(t_ray[rays, segs], rays)
+        rays, segs = rays[keep], segs[keep]
+        wall = self._segment_wall[segs]
+        along = self._segment_offset[segs] + u_seg[rays, segs] * self._segment_length[segs]
+        if ends:
+            inside = (along >= c.end_margin_m) & (along <= self._wall_length[wall] - c.end_margin_m)
+            wall, along = wall[inside], along[inside]
+        first = self._piece_starts[wall]
+        piece = np.minimum((along / c.piece_m).astype(np.int64), self._piece_starts[wall + 1] - first - 1)
+        return first + piece
 
     # --- into the map -----------------------------------------------------------------------------
     def commit(self) -> bool:
