@@ -1,8 +1,6 @@
 """MMPT, the topological position monitor (thesis §6.2.5.2): which region of the regions DXF holds the estimate."""
 from __future__ import annotations
 
-import numpy as np
-
 from maps.regions import Regions
 from maps.topology import Topology
 
@@ -22,8 +20,7 @@ class RegionMonitor:
         without a regions file. Without a topology the name is `region_<id>`."""
         if self.regions is None:
             return -1, ""
-        inside = self.regions.membership(np.array([[x_m, y_m]], dtype=np.float64))[0]
-        ids = [rid for rid, member in zip(self.regions.ids, inside) if member]
+        ids = self.regions.holding(float(x_m), float(y_m))
         if not ids:
             return -1, ""
         doors = [rid for rid in ids if rid in self.doors]

@@ -31,6 +31,8 @@ class Regions:
         self._polygons = [r.polygon for r in self.regions]
         for p in self._polygons:
             shapely.prepare(p)
+        self._boxes = [tuple(float(v) for v in (*r.points_m.min(axis=0), *r.points_m.max(axis=0)))
+                       for r in self.regions]            # (x_min, y_min, x_max, y_max) m
 
     def __len__(self) -> int:
         return len(self.regions)
@@ -48,6 +50,12 @@ class Regions:
         for j, poly in enumerate(self._polygons):
             out[:, j] = shapely.intersects_xy(poly, xy[:, 0], xy[:, 1])
         return out
+
+    def holding(self, x_m: float, y_m: float) -> list[int]:
+        """The ids (file order) of the regions holding one point (boundary counts as inside), as
+        `membership` gives them; only the regions whose bounding box holds the point are tested."""
+        return [r.id for r, poly, (x0, y0, x1, y1) in zip(self.regions, self._polygons, self._boxes)
+                if x0 <= x_m <= x1 and y0 <= y_m <= y1 and shapely.intersects_xy(poly, x_m, y_m)]
 
     def region_of(self, xy: np.ndarray) -> np.ndarray:
         """(n, 2) metres -> (n,) int64: id of the first region (file order) holding each point, -1 for none."""
