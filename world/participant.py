@@ -188,6 +188,7 @@ class World(Participant):
                 self.env.add(door.solid_name, door_solid(door, self.config.wall_height_m))
         self.pose = self.robot.start_pose
         self._solids_free: tuple | None = None   # (pose, environment, solids_version) known free of solids
+        self._last_footprint: tuple = (None, None)   # (pose, its footprint polygon)
         self.actuator = (0.0, 0.0)         # (speed_mps, steer_rad) or (left_mps, right_mps)
         self.command_tick: int | None = None   # the tick of the last command applied
         self.contact = ""
@@ -284,6 +285,12 @@ class World(Participant):
             return kinematics.ackermann_rates(a, b, self.robot.wheelbase_m)
         return kinematics.differential_rates(a, b, self.robot.axle_m)
 
+    def _footprint(self, pose: tuple[float, float, float]) -> Polygon:
+        """footprint_at(robot, pose), remembering the last one (a step starts where the last one ended)."""
+        if self._last_footprint[0] != pose:
+            self._last_footprint = (pose, footprint_at(self.robot, pose))
+        return self._last_footprint[1]
+
     def _move(self, v: float, w: float, dt: float) -> tuple[float, str | None]:
         """Advance the pose along the exact arc, stopping before the first collision; returns the
         fraction of dt travelled and the object hit (None when free)."""
@@ -291,7 +298,7 @@ class World(Participant):
         # the pose the last step ended on was tested against the solids then: unless they changed since,
         # only the cylinders (which move every tick) are tested again
         free = self._solids_free == (self.pose, id(self.env), self.env.solids_version)
-        blocker = self.env.collision(footprint_at(r, self.pose), solids_free=free)
+        blocker = self.env.collision(self._footprint(self.pose), solids_free=free)
         if blocker is not None:
             return 0.0, blocker
         half_diag = math.sqrt((r.length_m / 2 + abs(r.center_x_m)) ** 2 + (r.width_m / 2) ** 2)
@@ -300,7 +307,7 @@ class World(Participant):
         start = self.pose
         for k in range(1, n + 1):
             candidate = kinematics.arc(start, v, w, dt * k / n)
-            blocker = self.env.collision(footprint_at(r, candidate))
+            blocker = self.env.collision(self._footprint(candidate))
             if blocker is not None:
                 return (k - 1) / n, blocker
             self.pose = candidate
