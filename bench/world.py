@@ -99,15 +99,16 @@ def measure(name: str, n_rays: int, n_baseline: int) -> dict:
 
 
 def step_rate(name: str, steps: int) -> dict:
-    """World participant steps per second on a scenario's world (its sonars, the driver's first command held),
-    beside one Embree cast of the same rays per step (what a step cannot go below)."""
+    """World participant steps per second on a scenario's world (its sonars; one `drive` command held: the
+    robot circles at 5 cm/s without touching anything), beside one Embree cast of the same rays per step
+    (what a step cannot go below)."""
     from bus.assembly import make_participant
     from bus.participant import Entry, Snapshot
     from scenarios.loader import load_scenario
     scenario = load_scenario(name)
     participant, ctx = make_participant(scenario, scenario.role("world"))
     participant.setup(ctx)
-    command = {"v_mps": 0.05, "steer_rad": 0.1}
+    command = {"op": "drive", "speed_mps": 0.05, "steer_rad": -0.3}   # a 19 cm circle clear of the walls
     entries = {key: Entry(command, 0, 1) for key in participant.reads if key.endswith("/command")}
 
     def run() -> None:
