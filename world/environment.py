@@ -1,6 +1,8 @@
 """The world's geometry at one instant: named solids, their combined mesh, batched ray casts, collisions."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import shapely
 import trimesh
@@ -10,6 +12,10 @@ from world.shapes import Solid, place
 
 #: Ray distances are rounded to this many decimals (1e-9 m) after the exact float64 re-computation.
 DISTANCE_DECIMALS = 9
+#: The cells (m) of the remembered clearances that let a footprint far from every solid skip its test.
+CLEARANCE_CELL_M = 0.02
+CLEARANCE_BLOCK = 8
+_CELL_HALF_DIAGONAL_M = CLEARANCE_CELL_M * math.sqrt(0.5)
 
 
 class Environment:
@@ -109,6 +115,8 @@ class Environment:
         outlines = [self._placed[n][1] for n in names]
         self._tree = shapely.STRtree(outlines)
         self._outlines = outlines
+        self._clearance_m: dict[tuple[int, int], np.ndarray] = {}   # block -> its cells' clearances (m)
+        self._union = None                                          # the outlines' union, made when first needed
         self._dirty = False
 
     @property
@@ -175,6 +183,36 @@ class Environment:
     def solids_version(self) -> int:
         """A number that changes whenever a solid is added, moved or removed (not when a cylinder moves)."""
         return self._solids_version
+
+    @property
+    def has_cylinders(self) -> bool:
+        return bool(self._cylinders)
+
+    def clear_of_solids(self, x_m: float, y_m: float, radius_m: float) -> bool:
+        """True when no solid's outline comes within radius_m of (x_m, y_m), judged from the distance of the
+        centre of the CLEARANCE_CELL_M cell holding the point to the nearest outline, with the cell's half
+        diagonal as margin; False when it may (then test the shape). The distances are computed for a block
+        of CLEARANCE_BLOCK x CLEARANCE_BLOCK cells at a time and remembered until the solids change."""
+        if self._dirty:
+            self._rebuild()
+        ix, iy = math.floor(x_m / CLEARANCE_CELL_M), math.floor(y_m / CLEARANCE_CELL_M)
+        block = (ix // CLEARANCE_BLOCK, iy // CLEARANCE_BLOCK)
+        clearance = self._clearance_m.get(block)
+        if clearance is None:
+            clearance = self._clearance_m[block] = self._block_clearance(block)
+        return float(clearance[ix % CLEARANCE_BLOCK, iy % CLEARANCE_BLOCK]) - _CELL_HALF_DIAGONAL_M > radius_m + 1e-6
+
+    def _block_clearance(self, block: tuple[int, int]) -> np.ndarray:
+        """(CLEARANCE_BLOCK, CLEARANCE_BLOCK) distances (m) from the cells' centres to the solids' outlines."""
+        if not self._outlines:
+            return np.full((CLEARANCE_BLOCK, CLEARANCE_BLOCK), np.inf)
+        if self._union is None:
+            self._union = shapely.union_all(self._outlines)
+        k = np.arange(CLEARANCE_BLOCK, dtype=np.float64)
+        xs = (block[0] * CLEARANCE_BLOCK + k + 0.5) * CLEARANCE_CELL_M
+        ys = (block[1] * CLEARANCE_BLOCK + k + 0.5) * CLEARANCE_CELL_M
+        gx, gy = np.meshgrid(xs, ys, indexing="ij")
+        return shapely.distance(self._union, shapely.points(gx.ravel(), gy.ravel())).reshape(gx.shape)
 
     def collision(self, footprint: BaseGeometry, ignore: frozenset[str] = frozenset(),
                   solids_free: bool = False) -> str | None:

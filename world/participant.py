@@ -291,23 +291,31 @@ class World(Participant):
             self._last_footprint = (pose, footprint_at(self.robot, pose))
         return self._last_footprint[1]
 
+    def _collision(self, pose: tuple[float, float, float], half_diag_m: float, solids_free: bool) -> str | None:
+        """The object the footprint at pose touches (Environment.collision), None when free. solids_free: known
+        free of the solids; so is a footprint (within half_diag_m of the pose) far from every solid."""
+        solids_free = solids_free or self.env.clear_of_solids(pose[0], pose[1], half_diag_m)
+        if solids_free and not self.env.has_cylinders:
+            return None
+        return self.env.collision(self._footprint(pose), solids_free=solids_free)
+
     def _move(self, v: float, w: float, dt: float) -> tuple[float, str | None]:
         """Advance the pose along the exact arc, stopping before the first collision; returns the
         fraction of dt travelled and the object hit (None when free)."""
         r = self.robot
         # the pose the last step ended on was tested against the solids then: unless they changed since,
         # only the cylinders (which move every tick) are tested again
+        half_diag = math.sqrt((r.length_m / 2 + abs(r.center_x_m)) ** 2 + (r.width_m / 2) ** 2)
         free = self._solids_free == (self.pose, id(self.env), self.env.solids_version)
-        blocker = self.env.collision(self._footprint(self.pose), solids_free=free)
+        blocker = self._collision(self.pose, half_diag, free)
         if blocker is not None:
             return 0.0, blocker
-        half_diag = math.sqrt((r.length_m / 2 + abs(r.center_x_m)) ** 2 + (r.width_m / 2) ** 2)
         reach = abs(v) * dt + abs(w) * dt * half_diag
         n = max(1, math.ceil(reach / (0.25 * min(r.length_m, r.width_m))))
         start = self.pose
         for k in range(1, n + 1):
             candidate = kinematics.arc(start, v, w, dt * k / n)
-            blocker = self.env.collision(self._footprint(candidate))
+            blocker = self._collision(candidate, half_diag, False)
             if blocker is not None:
                 return (k - 1) / n, blocker
             self.pose = candidate
