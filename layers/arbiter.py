@@ -126,7 +126,8 @@ def yaw_rate_of(p: ArbiterParams, command: dict[str, Any]) -> float:
     """The yaw rate (rad/s) a command asks for: what the arbiter dead-reckons Wander's heading with."""
     if command["op"] == "drive":
         steer = command["steer_rad"]
-        return command["speed_mps"] * float(detmath.sin(steer)) / (float(detmath.cos(steer)) * p.wheelbase_m)
+        s, c = detmath.sincos(steer)
+        return command["speed_mps"] * float(s) / (float(c) * p.wheelbase_m)
     if command["op"] == "wheels":
         return (command["right_mps"] - command["left_mps"]) / p.axle_m
     return 0.0

@@ -113,7 +113,8 @@ class Pose:
 
     @classmethod
     def of(cls, x_m: float, y_m: float, theta_rad: float) -> "Pose":
-        return cls(x_m, y_m, theta_rad, float(detmath.cos(theta_rad)), float(detmath.sin(theta_rad)))
+        sin, cos = detmath.sincos(theta_rad)              # the bits of detmath.sin and detmath.cos
+        return cls(x_m, y_m, theta_rad, float(cos), float(sin))
 
     def to_map(self, v: Vector) -> Vector:
         """A robot-frame vector in the map frame."""
@@ -164,7 +165,8 @@ class Wander:
             self.draws += 1
         self.ticks_left -= 1
         off = self.goal_rad - heading_rad
-        return unit(float(detmath.cos(off)), float(detmath.sin(off)))
+        s, c = detmath.sincos(off)
+        return unit(float(c), float(s))
 
     def state(self) -> dict:
         return {"goal_rad": self.goal_rad, "ticks_left": self.ticks_left, "draws": self.draws}

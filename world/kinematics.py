@@ -20,7 +20,8 @@ def trig(theta_rad: float) -> tuple[float, float]:
     if hit is None:
         if len(_TRIG_CACHE) >= _TRIG_CACHE_SIZE:
             _TRIG_CACHE.pop(next(iter(_TRIG_CACHE)))
-        hit = _TRIG_CACHE[theta_rad] = (float(detmath.cos(theta_rad)), float(detmath.sin(theta_rad)))
+        s, c = detmath.sincos(theta_rad)              # the bits of detmath.cos and detmath.sin
+        hit = _TRIG_CACHE[theta_rad] = (float(c), float(s))
     return hit
 
 
