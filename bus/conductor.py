@@ -83,6 +83,7 @@ class Conductor:
         self.times = TickTimes()  # codec: done decoding, folding, grant encoding; step: scheduling
         self.dropped = 0
         self.swap_requests: dict[str, dict] = {}   # nonce -> request: a role may have several, at other ticks
+        self.swaps_asked = False                   # the waiting instances' requests were queried (see start)
         self.swapping: dict | None = None      # the swap in progress: role, impl, nonce, tick, phase
         self.swaps: list[dict] = []            # swaps done: role, impl, tick (the first tick of the new one)
         self.faults: list[dict] = []           # roles that vanished or came back: role, kind, tick
@@ -135,6 +136,7 @@ class Conductor:
         t.serve(f"{self.keys.prefix}/state/**", self._serve_checkpoints)
         t.watch_alive(self.keys.alive_all, self._on_alive)
         t.subscribe(self.keys.ctl("swap/*"), self._on_swap_request)
+        t.query(self.keys.ctl("swap/*"), self._on_waiting_swaps)
         t.subscribe(self.keys.ctl("event"), self._on_operator_request)
         self.missing_since = time.monotonic()
         self._roll_call()
@@ -185,6 +187,15 @@ class Conductor:
             self.dropped += 1
             return
         self.swap_requests[nonce] = {"role": role, "nonce": nonce, "impl": impl, "at_tick": at_tick}
+
+    def _on_waiting_swaps(self, replies: list[tuple[str, bytes]]) -> None:
+        """The requests of the new instances already waiting when this conductor started, asked before any
+        grant: a request made before the run starts is carried out at its tick whenever its roll-call
+        answer would have arrived."""
+        for keyexpr, payload in replies:
+            self._on_swap_request(keyexpr, payload)
+        self.swaps_asked = True
+        self._all_present()
 
     def _due_swap(self, tick: int) -> dict | None:
         """The swap to carry out before granting `tick`, if one was asked for by then."""
@@ -386,8 +397,9 @@ class Conductor:
         self._all_present()
 
     def _all_present(self) -> None:
-        """Once every required role is alive and has said hello: start the run, or resume it."""
-        if self.missing() or self.finished:
+        """Once every required role is alive and has said hello (and the waiting swap requests are known):
+        start the run, or resume it."""
+        if self.missing() or self.finished or not self.swaps_asked:
             return
         self.missing_since = None
         if not self.started:

@@ -181,6 +181,7 @@ class Node:
         t.subscribe(self.keys.ctl(f"welcome/{self.role}"), self._on_welcome)
         if self.takeover is not None:
             t.subscribe(self.keys.ctl(f"takeover/{self.role}"), self._on_takeover)
+            t.serve(self.keys.ctl(f"swap/{self.role}"), self._serve_swap_request)
             self._ask_to_swap()
         elif self.checkpoints:
             t.query(self.keys.state(self.role), self._on_checkpoint)
@@ -188,9 +189,15 @@ class Node:
             self._hello()
 
     # -- hot-swap -------------------------------------------------------------------------------------------
+    def _swap_request(self) -> tuple[str, bytes]:
+        return self.keys.ctl(f"swap/{self.role}"), encode_value({"impl": self.impl, **self.takeover})
+
     def _ask_to_swap(self) -> None:
-        request = {"impl": self.impl, **self.takeover}
-        self.transport.put(self.keys.ctl(f"swap/{self.role}"), encode_value(request))
+        self.transport.put(*self._swap_request())
+
+    def _serve_swap_request(self, _selector: str) -> list[tuple[str, bytes]]:
+        """A conductor starting up asks for the waiting instances' requests before its first grant."""
+        return [] if self.announced else [self._swap_request()]
 
     def _on_retire(self, _keyexpr: str, payload: bytes) -> None:
         """The conductor hands this role to another instance: leave at this tick boundary."""

@@ -7,9 +7,13 @@ import time
 
 import pytest
 
+from bus.codec import decode_value, encode_value
+from bus.errors import SimulationError
 from bus.inproc import Swap, run_scenario
+from bus.keys import RunKeys
 from bus.launcher import LocalStack
 from bus.process import run_conductor
+from bus.transport import InprocHub
 from recorder.reader import RunReader
 from recorder.replay import replay
 from scenarios.loader import load_scenario
@@ -47,6 +51,20 @@ def test_in_process_swap_to_the_same_implementation_keeps_the_fingerprint(counte
     swapped = run_scenario(counters, swaps=[Swap("alpha", "scenarios.counters.roles:Counter", 150)])
     assert swapped.fingerprint == base.fingerprint
     assert [(s["role"], s["tick"]) for s in swapped.swaps] == [("alpha", 150)]
+
+
+def test_a_waiting_instance_is_asked_for_its_request_before_the_first_grant(counters):
+    """An instance that waits before the conductor starts is queried for its request: it is carried out at
+    its tick even when the instance's answer to the roll call is lost or late (here it never answers)."""
+    hub, keys = InprocHub(), RunKeys("inproc")
+    waiting = hub.transport()
+    request = {"impl": OTHER, "nonce": "waiting-1", "at_tick": 150}
+    waiting.serve(keys.ctl("swap/alpha"), lambda _selector: [(keys.ctl("swap/alpha"), encode_value(request))])
+    retired, ticks = [], []
+    waiting.subscribe(keys.ctl("retire/alpha"), lambda _key, payload: retired.append((ticks[-1], decode_value(payload))))
+    with pytest.raises(SimulationError, match="stalled"):  # retired, and no instance takes the role over
+        run_scenario(counters, hub=hub, on_tick=lambda tick, _grant: ticks.append(tick))
+    assert retired == [(149, {"nonce": "waiting-1"})]
 
 
 def test_swap_over_zenoh_same_implementation_fingerprint_unchanged(counters, tmp_path):

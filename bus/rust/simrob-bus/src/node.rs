@@ -128,6 +128,7 @@ pub enum Event {
     Takeover(Vec<u8>),
     Welcome(Vec<u8>),
     Query(Query),
+    SwapQuery(Query),
     Checkpoint(Vec<(String, Vec<u8>)>),
     Fetched(Vec<(String, Vec<u8>)>),
 }
@@ -265,6 +266,12 @@ impl Node {
         if self.takeover.is_some() {
             self.subscribe(self.keys.ctl(&format!("takeover/{}", self.role)), |_, p| Event::Takeover(p))?;
             self.takeover_deadline = Some(Instant::now() + TAKEOVER_TIMEOUT);
+            let sender = self.sender.clone();
+            let queryable = self.session.declare_queryable(self.keys.ctl(&format!("swap/{}", self.role)))
+                .callback(move |query| {
+                    let _ = sender.send(Event::SwapQuery(query));
+                }).wait().map_err(zerr)?;
+            self.keep.push(Box::new(queryable));
             self.ask_to_swap()?;
         } else {
             self.query(self.keys.state(&self.role), Event::Checkpoint);
@@ -272,14 +279,22 @@ impl Node {
         Ok(())
     }
 
-    /// `P/ctl/swap/<role>` {"at_tick", "impl", "nonce"}: asks the conductor to hand this instance the role.
-    fn ask_to_swap(&mut self) -> Result<(), NodeError> {
-        let Some(takeover) = self.takeover.clone() else { return Ok(()) };
+    /// `P/ctl/swap/<role>` {"at_tick", "impl", "nonce"}: the request to hand this instance the role.
+    fn swap_request(&self) -> Result<Option<(String, Vec<u8>)>, NodeError> {
+        let Some(takeover) = self.takeover.clone() else { return Ok(None) };
         let request = Value::map([("impl", Value::str(self.implementation.clone())),
                                   ("nonce", Value::str(takeover.nonce)),
                                   ("at_tick", takeover.at_tick.map_or(Value::Nil, |t| Value::Int(t as i128)))]);
         let payload = simrob_wire::codec::encode_value(&request).map_err(|e| NodeError::Zenoh(e.0))?;
-        self.put(self.keys.ctl(&format!("swap/{}", self.role)), payload)
+        Ok(Some((self.keys.ctl(&format!("swap/{}", self.role)), payload)))
+    }
+
+    /// Puts the swap request (again on every roll call until this instance is handed the role).
+    fn ask_to_swap(&mut self) -> Result<(), NodeError> {
+        match self.swap_request()? {
+            Some((key, payload)) => self.put(key, payload),
+            None => Ok(()),
+        }
     }
 
     fn nonce_of(payload: &[u8]) -> Option<String> {
@@ -367,6 +382,11 @@ impl Node {
                             query.reply(key.clone(), payload.clone()).wait().map_err(zerr)?;
                         }
                     }
+                }
+            }
+            Event::SwapQuery(query) => {  // a conductor starting up asks before its first grant
+                if let (false, Some((key, payload))) = (self.announced, self.swap_request()?) {
+                    query.reply(key, payload).wait().map_err(zerr)?;
                 }
             }
             Event::Checkpoint(replies) => {
