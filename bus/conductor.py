@@ -5,10 +5,10 @@ import logging
 import os
 import time
 from pathlib import Path
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
-from bus.codec import CodecError, decode_value, encode_value, peek_envelope
+from bus.codec import CodecError, Envelope, decode_value, encode_value, peek_envelope
 from bus.errors import SimulationError
 from bus.fingerprint import GENESIS, fold
 from bus.keys import RunKeys
@@ -69,7 +69,8 @@ class Conductor:
         self.wakes_on: dict[str, tuple[str, ...]] = {}
         self.latest: dict[str, int] = {}
         self.counters: dict[str, tuple[int, int]] = {}
-        self.checkpoints: dict[str, bytes] = {}
+        self.checkpoints: dict[str, tuple[int, bytes]] = {}  # role -> its last full checkpoint: tick, bytes
+        self.checkpoint_done: dict[str, Done] = {}  # role -> a later done whose checkpoint is the same but for it
         self.fingerprint = GENESIS
         self.grant: Grant | None = None
         self.done: dict[str, Done] = {}
@@ -156,20 +157,54 @@ class Conductor:
         """Ask every role present to say hello again (they may have started before this conductor)."""
         self.transport.put(self.keys.ctl("roll_call"), b"")
 
-    def _keep_checkpoint(self, role: str, payload: bytes) -> None:
-        """Keep a role's latest checkpoint (it came in its done) as it is, after checking its header."""
-        try:
-            _tick, owner, _seq = peek_envelope(bytes(payload))
-        except CodecError:
-            self.dropped += 1
+    def _keep_checkpoint(self, role: str, done: Done) -> None:
+        """Keep a role's latest checkpoint: one in full as it came (its envelope's header checked, the rest
+        decoded only when served); `checkpoint_since` = T, the last full one (of a tick >= T) with this done."""
+        if done.checkpoint:
+            try:
+                tick, owner, _seq = peek_envelope(done.checkpoint)
+            except CodecError:
+                self.dropped += 1
+                return
+            if owner != role or tick != done.tick:
+                self.dropped += 1
+                return
+            self.checkpoints[role] = (tick, done.checkpoint)
+            self.checkpoint_done.pop(role, None)
             return
-        if owner != role:
+        full = self.checkpoints.get(role)
+        if full is None or not done.checkpoint_since <= full[0] <= done.tick:
             self.dropped += 1
+            log.error("role %r: the done of tick %d keeps the checkpoint of tick %d, which %s; a restart of the "
+                      "role would not find it (%s)", role, done.tick, done.checkpoint_since,
+                      "never came" if full is None else f"is not the last one kept (tick {full[0]})",
+                      self.keys.state(role))
             return
-        self.checkpoints[role] = bytes(payload)
+        self.checkpoint_done[role] = done
+
+    def checkpoint_of(self, role: str) -> bytes:
+        """The envelope served at P/state/<role>: the last full checkpoint, with the tick and the done of a
+        later step that changed nothing else (the same bytes as the role would have sent in full)."""
+        tick, payload = self.checkpoints[role]
+        later = self.checkpoint_done.get(role)
+        if later is None:
+            return payload
+        envelope = Envelope.decode(payload)
+        if not isinstance(envelope.v, dict):
+            raise CodecError("a checkpoint is a map")
+        checkpoint = {**envelope.v, "tick": later.tick, "done": replace(later, checkpoint_since=None).encode()}
+        return Envelope(later.tick, role, later.tick + 1, checkpoint).encode()
 
     def _serve_checkpoints(self, selector: str) -> list[tuple[str, bytes]]:
-        return [(self.keys.state(role), payload) for role, payload in sorted(self.checkpoints.items())]
+        served = []
+        for role in sorted(self.checkpoints):
+            try:
+                served.append((self.keys.state(role), self.checkpoint_of(role)))
+            except CodecError as exc:
+                self.dropped += 1
+                log.error("role %r: the checkpoint kept at %s is malformed (%s); not served", role,
+                          self.keys.state(role), exc)
+        return served
 
     # -- hot-swap -------------------------------------------------------------------------------------------------
     def _on_swap_request(self, keyexpr: str, payload: bytes) -> None:
@@ -342,8 +377,8 @@ class Conductor:
         if done.role != role:
             self.dropped += 1
             return
-        if done.checkpoint:
-            self._keep_checkpoint(role, done.checkpoint)
+        if done.checkpoint or done.checkpoint_since is not None:
+            self._keep_checkpoint(role, done)
         if done.is_hello:
             self._on_hello(done)
             return

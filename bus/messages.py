@@ -6,6 +6,8 @@ from typing import Any
 
 from bus.codec import CodecError, decode_value, encode_value
 
+_EMPTY_CHECKPOINT = encode_value("checkpoint") + encode_value(b"")  # how an encoded done without one begins
+
 
 def _int(obj: dict, name: str, minimum: int | None = None, optional: bool = False) -> int | None:
     value = obj.get(name)
@@ -74,7 +76,9 @@ class Grant:
 class Done:
     """A role finished `tick`: what it wrote `{key: (seq, digest)}`, the tick it wants next, its drop counters.
 
-    A hello (tick = -1) announces a role: `next` is its first wanted tick.
+    A hello (tick = -1) announces a role: `next` is its first wanted tick. `checkpoint` is the role's
+    checkpoint after this step in full (an envelope), or empty; `checkpoint_since = T` (with an empty
+    `checkpoint`) says that it equals, but for its `tick` and `done`, the full one this process sent at tick T.
     """
 
     role: str
@@ -87,6 +91,7 @@ class Done:
     impl: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
     checkpoint: bytes = b""  # the role's checkpoint after this step (an envelope), served at P/state/<role>
+    checkpoint_since: int | None = None  # or: unchanged since the full checkpoint of this tick
 
     @property
     def is_hello(self) -> bool:
@@ -97,7 +102,16 @@ class Done:
                              "writes": {k: [s, d] for k, (s, d) in self.writes.items()},
                              "next": self.next, "wakes_on": list(self.wakes_on), "dropped": self.dropped,
                              "forged": self.forged, "impl": self.impl, "extra": self.extra,
-                             "checkpoint": self.checkpoint})
+                             "checkpoint": self.checkpoint, "checkpoint_since": self.checkpoint_since})
+
+    @staticmethod
+    def with_checkpoint(encoded: bytes, checkpoint: bytes) -> bytes:
+        """The bytes of a done encoded without checkpoint (`encoded`, checkpoint = b"") with `checkpoint` put
+        in, without encoding the rest again: `checkpoint` is the first key of the canonical (sorted) map."""
+        if not encoded.startswith(_EMPTY_CHECKPOINT, 1):
+            raise CodecError("a done to put a checkpoint in must be encoded with an empty one")
+        cut = 1 + len(_EMPTY_CHECKPOINT)
+        return encoded[:cut - 2] + encode_value(checkpoint) + encoded[cut:]
 
     @staticmethod
     def decode(data: bytes) -> "Done":
@@ -114,8 +128,11 @@ class Done:
                 raise CodecError(f"write {key!r} must be [seq, digest]")
             writes[key] = (pair[0], pair[1])
         extra, checkpoint = obj.get("extra"), obj.get("checkpoint")
-        if not isinstance(extra, dict) or not isinstance(checkpoint, bytes):
-            raise CodecError("fields 'extra' (a map) and 'checkpoint' (bytes) are required")
+        if not isinstance(extra, dict) or not isinstance(checkpoint, bytes) or "checkpoint_since" not in obj:
+            raise CodecError("fields 'extra' (a map), 'checkpoint' (bytes) and 'checkpoint_since' are required")
+        since = _int(obj, "checkpoint_since", 0, optional=True)
+        if since is not None and checkpoint:
+            raise CodecError("field 'checkpoint_since' must be nil when 'checkpoint' is given")
         return Done(obj["role"], _int(obj, "tick", -1), writes, _int(obj, "next", 0, optional=True),
                     tuple(_str_list(obj, "wakes_on")), _int(obj, "dropped", 0), _int(obj, "forged", 0),
-                    obj["impl"], extra, checkpoint)
+                    obj["impl"], extra, checkpoint, since)

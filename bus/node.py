@@ -1,6 +1,7 @@
 """One role's runtime: keeps a replica of what the role reads, steps on grants, writes under its own prefix."""
 from __future__ import annotations
 
+import struct
 import time
 import uuid
 from dataclasses import replace
@@ -49,12 +50,13 @@ def takes_state(role: str, key: str, checkpoint: dict[str, Any], impl: str, stat
 
 
 def own_checkpoint(replies: list[tuple[str, bytes]], role: str) -> dict[str, Any] | None:
-    """The checkpoint of `role` among the replies to a query of P/state/<role> (None: start cold)."""
-    for _key, payload in replies:
+    """The checkpoint of `role` among the replies to a query of P/state/<role> (None: start cold); a reply
+    that is not an envelope is a SimulationError (resuming cold would fork the run)."""
+    for key, payload in replies:
         try:
             envelope = Envelope.decode(bytes(payload))
-        except CodecError:
-            continue
+        except CodecError as exc:
+            raise SimulationError(role, None, key, f"the checkpoint is malformed: {exc}") from exc
         if envelope.owner == role:
             return envelope.v
     return None
@@ -154,7 +156,9 @@ class Node:
         self.seqs: dict[str, int] = {}
         self.own: dict[str, dict[int, bytes]] = {}
         self.pending: Grant | None = None
-        self.last_done: Done | None = None
+        self.last_done: Done | None = None  # without its checkpoint (checkpoint_since may name one)
+        self.last_sent = b""                 # the bytes of last_done as sent, with its checkpoint
+        self.full_sent: tuple[int, bytes] | None = None  # tick and basis of the last full checkpoint sent
         self.fetcher = Fetcher(keys, transport, self.replica,
                                lambda: self._missing(self.pending) if self.pending else [], self._try_step)
         self.finished = False
@@ -222,14 +226,23 @@ class Node:
 
     def _restore(self, checkpoint: dict[str, Any]) -> None:
         """Resume the runtime's part, and the participant's own state when it is in this one's format."""
-        if takes_state(self.role, self.keys.state(self.role), checkpoint, self.impl, self.participant.state_format):
-            self.participant.restore(checkpoint["state"])
-        rng = dict(checkpoint["rng"])
-        rng["ring"] = [int(word) for word in rng["ring"]]
-        self.ctx.rng.restore(rng)
-        self.seqs = dict(checkpoint["seqs"])
-        self.own = {entry: {int(s): bytes(b) for s, b in hist} for entry, hist in checkpoint["own"].items()}
-        self.last_done = Done.decode(checkpoint["done"])
+        key = self.keys.state(self.role)
+        if not isinstance(checkpoint, dict):
+            raise SimulationError(self.role, None, key, "the checkpoint is malformed: not a map")
+        own_state = takes_state(self.role, key, checkpoint, self.impl, self.participant.state_format)
+        try:
+            if own_state:
+                self.participant.restore(checkpoint["state"])
+            rng = dict(checkpoint["rng"])
+            rng["ring"] = [int(word) for word in rng["ring"]]
+            self.ctx.rng.restore(rng)
+            self.seqs = dict(checkpoint["seqs"])
+            self.own = {entry: {int(s): bytes(b) for s, b in hist} for entry, hist in checkpoint["own"].items()}
+            self.last_sent = bytes(checkpoint["done"])
+            self.last_done = Done.decode(self.last_sent)
+        except (KeyError, TypeError, ValueError) as exc:  # CodecError is a ValueError
+            raise SimulationError(self.role, checkpoint.get("tick"), key,
+                                  f"the checkpoint is malformed: {type(exc).__name__}: {exc}") from exc
 
     def _hello(self) -> None:
         self.transport.declare_alive(self.keys.alive(self.role, self.instance))
@@ -243,8 +256,9 @@ class Node:
             if self.takeover is not None:  # a conductor that started after our request: ask again
                 self._ask_to_swap()
             return
-        if self.last_done is not None and self.last_done.checkpoint:  # a restarted conductor lost the
-            self.transport.put(self.keys.done(self.role), self.last_done.encode())  # checkpoint it held
+        if self.full_sent is not None:  # a restarted conductor lost the checkpoint it held: send it in full
+            self.last_sent = self._with_full_checkpoint(self.last_done)
+            self.transport.put(self.keys.done(self.role), self.last_sent)
         first = self.participant.first_tick() if self.last_done is None else self.last_done.next
         extra = {"resumed_at": -1 if self.last_done is None else self.last_done.tick, "instance": self.instance}
         if self.takeover is not None:
@@ -299,8 +313,8 @@ class Node:
             self.pending = grant
             return
         if self.last_done is not None and grant.tick <= self.last_done.tick:
-            if grant.tick == self.last_done.tick:  # our done may have been lost: say it again
-                self.transport.put(self.keys.done(self.role), self.last_done.encode())
+            if grant.tick == self.last_done.tick and self.last_sent:  # our done may have been lost: say it again
+                self.transport.put(self.keys.done(self.role), self.last_sent)
             return
         self.times.grant_seen()
         self.pending = grant
@@ -357,26 +371,42 @@ class Node:
         wanted = self.participant.next_tick(tick)
         if wanted is not None and wanted <= tick:
             raise SimulationError(self.role, tick, None, f"next_tick returned {wanted}, which is not after {tick}")
+        since = self._unchanged_since(tick, wrote=bool(writes)) if self.checkpoints else None
         done = Done(self.role, tick, writes, wanted, tuple(self.participant.wakes_on),
-                    self.replica.dropped, self.replica.forged, self.impl)
-        if self.checkpoints:
-            done = replace(done, checkpoint=self._checkpoint(done))
-        self.last_done = done
+                    self.replica.dropped, self.replica.forged, self.impl, checkpoint_since=since)
+        encoded = self._with_full_checkpoint(done) if self.checkpoints and since is None else done.encode()
+        self.last_done, self.last_sent = done, encoded
         self.steps += 1
-        encoded = done.encode()
         now = times.add("codec", now)
         self.transport.put(self.keys.done(self.role), encoded)
         times.add("transport", now)
         times.done_sent()
 
-    def _checkpoint(self, done: Done) -> bytes:
-        """Everything needed to redo the next tick after a crash, as an envelope (it travels in `done`)."""
+    def _unchanged_since(self, tick: int, wrote: bool) -> int | None:
+        """The tick of the last full checkpoint this process sent when this step's checkpoint equals it but
+        for its tick and done: the step wrote nothing, and neither the role's state nor its random stream
+        changed (then the done carries only that tick, ~10x less than an idle role's checkpoint); else None
+        (this step's checkpoint goes in full)."""
         rng = self.ctx.rng.packed_state()
+        spare = rng["spare"]
+        basis = (encode_value(self.participant.state()), rng["ring"].tobytes(),
+                 None if spare is None else struct.pack("<d", spare))
+        if not wrote and self.full_sent is not None and self.full_sent[1] == basis:
+            return self.full_sent[0]
+        self.full_sent = (tick, basis)
+        return None
+
+    def _with_full_checkpoint(self, done: Done) -> bytes:
+        """The bytes of `done` with its checkpoint in full: everything needed to redo the next tick after a
+        crash, as an envelope (the conductor serves it at P/state/<role>); the done is encoded once."""
+        if done.checkpoint_since is not None:
+            done = replace(done, checkpoint_since=None)
+        encoded = done.encode()
         checkpoint = {"tick": done.tick, "impl": self.impl, "state_format": self.participant.state_format,
-                      "state": self.participant.state(), "rng": rng,
-                      "seqs": self.seqs, "done": done.encode(),
+                      "state": self.participant.state(), "rng": self.ctx.rng.packed_state(),
+                      "seqs": self.seqs, "done": encoded,
                       "own": {e: [[s, b] for s, b in sorted(h.items())] for e, h in sorted(self.own.items())}}
-        return Envelope(done.tick, self.role, done.tick + 1, checkpoint).encode()
+        return Done.with_checkpoint(encoded, Envelope(done.tick, self.role, done.tick + 1, checkpoint).encode())
 
     def close(self) -> None:
         self.transport.close()

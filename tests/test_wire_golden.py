@@ -87,7 +87,8 @@ def test_envelope_bytes(case):
 
 
 def test_messages_decode_and_encode_back_to_the_same_bytes():
-    kinds = {"grant": Grant, "grant_final": Grant, "hello": Done, "done_with_checkpoint": Done}
+    kinds = {"grant": Grant, "grant_final": Grant, "hello": Done, "done_checkpoint_since": Done,
+             "done_with_checkpoint": Done}
     for case in GOLDEN["messages"]:
         data = bytes.fromhex(case["hex"])
         assert kinds[case["name"]].decode(data).encode() == data, case["name"]

@@ -105,8 +105,10 @@ def messages() -> list[dict]:
     hello = Done("alpha", -1, {}, 0, (), impl="", extra={"resumed_at": -1, "instance": "0" * 32})
     done = Done("watch", 3, {"watch/seen": (2, bytes(range(32)))}, None, ("alpha/count",), 1, 2, "rust:watch",
                 {}, checkpoint=Envelope(3, "watch", 4, {"tick": 3}).encode())
+    unchanged = Done("watch", 4, {}, 5, ("alpha/count",), 1, 2, "rust:watch", {}, checkpoint_since=3)
     out = []
-    for name, msg in (("grant", grant), ("grant_final", final), ("hello", hello), ("done_with_checkpoint", done)):
+    for name, msg in (("grant", grant), ("grant_final", final), ("hello", hello), ("done_checkpoint_since", unchanged),
+                      ("done_with_checkpoint", done)):
         out.append({"name": name, "hex": msg.encode().hex()})
     return out
 

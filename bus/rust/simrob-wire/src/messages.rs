@@ -90,6 +90,8 @@ pub struct Done {
     pub implementation: String,
     pub extra: BTreeMap<String, Value>,
     pub checkpoint: Vec<u8>,
+    /// With an empty `checkpoint`: it equals, but for its tick and done, the full one sent at this tick.
+    pub checkpoint_since: Option<u64>,
 }
 
 impl Done {
@@ -108,6 +110,7 @@ impl Done {
             ("dropped", Value::Int(self.dropped as i128)), ("forged", Value::Int(self.forged as i128)),
             ("impl", Value::str(self.implementation.clone())), ("extra", Value::Map(self.extra.clone())),
             ("checkpoint", Value::Bin(self.checkpoint.clone())),
+            ("checkpoint_since", self.checkpoint_since.map_or(Value::Nil, |t| Value::Int(t as i128))),
         ])).expect("a done always encodes")
     }
 
@@ -131,6 +134,12 @@ impl Done {
         let (Some(extra), Some(checkpoint)) = (extra, checkpoint) else {
             return Err(CodecError("fields 'extra' (a map) and 'checkpoint' (bytes) are required".into()));
         };
+        let checkpoint_since = match map.get("checkpoint_since") {
+            Some(Value::Nil) => None,
+            Some(v) => Some(v.as_i64().filter(|t| *t >= 0 && checkpoint.is_empty()).ok_or_else(|| CodecError(
+                "field 'checkpoint_since' must be an integer >= 0, and nil when 'checkpoint' is given".into()))? as u64),
+            None => return Err(CodecError("field 'checkpoint_since' is required".into())),
+        };
         let next = match map.get("next") {
             None | Some(Value::Nil) => None,
             Some(v) => Some(v.as_i64().filter(|n| *n >= 0).ok_or_else(|| CodecError("field 'next' must be an integer >= 0".into()))? as u64),
@@ -138,7 +147,7 @@ impl Done {
         Ok(Done {
             role, tick: int_at_least(map, "tick", -1)?, writes, next, wakes_on: str_list(map, "wakes_on")?,
             dropped: int_at_least(map, "dropped", 0)? as u64, forged: int_at_least(map, "forged", 0)? as u64,
-            implementation, extra: extra.clone(), checkpoint: checkpoint.to_vec(),
+            implementation, extra: extra.clone(), checkpoint: checkpoint.to_vec(), checkpoint_since,
         })
     }
 }
