@@ -6,6 +6,7 @@ always float64, tuples travel as lists, numpy arrays as extension type 1 holding
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 from dataclasses import dataclass
 from typing import Any
@@ -44,8 +45,7 @@ def _canonical(value: Any, path: str = "v") -> Any:
         if value.dtype.kind not in _ALLOWED_KINDS:
             raise CodecError(f"{path}: numpy dtype {value.dtype} cannot be encoded; use a numeric dtype")
         array = np.ascontiguousarray(value, dtype=value.dtype.newbyteorder("<"))
-        header = msgpack.packb([array.dtype.str, list(array.shape)], use_bin_type=True)
-        return msgpack.ExtType(NDARRAY_EXT, header + array.tobytes())
+        return msgpack.ExtType(NDARRAY_EXT, _ndarray_header(array.dtype.str, array.shape) + array.tobytes())
     if isinstance(value, (list, tuple)):
         if all(type(item) in _PLAIN for item in value):  # fast path: msgpack encodes these canonically
             return list(value)
@@ -59,6 +59,12 @@ def _canonical(value: Any, path: str = "v") -> Any:
         return {k: _canonical(value[k], f"{path}.{k}") for k in sorted(value)}
     raise CodecError(f"{path}: a {type(value).__name__} cannot travel on the blackboard; "
                      "use numbers, strings, bytes, lists, str-keyed dicts or numpy arrays")
+
+
+@functools.lru_cache(maxsize=256)
+def _ndarray_header(dtype: str, shape: tuple[int, ...]) -> bytes:
+    """The msgpack `[dtype, shape]` that starts an ndarray extension (the same few recur: kept)."""
+    return msgpack.packb([dtype, list(shape)], use_bin_type=True)
 
 
 def _ext_hook(code: int, data: bytes) -> Any:
