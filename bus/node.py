@@ -158,7 +158,7 @@ class Node:
         self.pending: Grant | None = None
         self.last_done: Done | None = None  # without its checkpoint (checkpoint_since may name one)
         self.last_sent = b""                 # the bytes of last_done as sent, with its checkpoint
-        self.full_sent: tuple[int, bytes] | None = None  # tick and basis of the last full checkpoint sent
+        self.full_sent: tuple[int, tuple] | None = None  # tick and basis of the last full checkpoint sent
         self.fetcher = Fetcher(keys, transport, self.replica,
                                lambda: self._missing(self.pending) if self.pending else [], self._try_step)
         self.finished = False
@@ -371,10 +371,11 @@ class Node:
         wanted = self.participant.next_tick(tick)
         if wanted is not None and wanted <= tick:
             raise SimulationError(self.role, tick, None, f"next_tick returned {wanted}, which is not after {tick}")
-        since = self._unchanged_since(tick, wrote=bool(writes)) if self.checkpoints else None
+        state = self.participant.state() if self.checkpoints else None
+        since = self._unchanged_since(tick, bool(writes), state) if self.checkpoints else None
         done = Done(self.role, tick, writes, wanted, tuple(self.participant.wakes_on),
                     self.replica.dropped, self.replica.forged, self.impl, checkpoint_since=since)
-        encoded = self._with_full_checkpoint(done) if self.checkpoints and since is None else done.encode()
+        encoded = self._with_full_checkpoint(done, state) if self.checkpoints and since is None else done.encode()
         self.last_done, self.last_sent = done, encoded
         self.steps += 1
         now = times.add("codec", now)
@@ -382,28 +383,30 @@ class Node:
         times.add("transport", now)
         times.done_sent()
 
-    def _unchanged_since(self, tick: int, wrote: bool) -> int | None:
+    def _unchanged_since(self, tick: int, wrote: bool, state: Any) -> int | None:
         """The tick of the last full checkpoint this process sent when this step's checkpoint equals it but
         for its tick and done: the step wrote nothing, and neither the role's state nor its random stream
         changed (then the done carries only that tick, ~10x less than an idle role's checkpoint); else None
         (this step's checkpoint goes in full)."""
         rng = self.ctx.rng.packed_state()
         spare = rng["spare"]
-        basis = (encode_value(self.participant.state()), rng["ring"].tobytes(),
+        basis = (encode_value(state), rng["ring"].tobytes(),
                  None if spare is None else struct.pack("<d", spare))
         if not wrote and self.full_sent is not None and self.full_sent[1] == basis:
             return self.full_sent[0]
         self.full_sent = (tick, basis)
         return None
 
-    def _with_full_checkpoint(self, done: Done) -> bytes:
+    def _with_full_checkpoint(self, done: Done, state: Any = None) -> bytes:
         """The bytes of `done` with its checkpoint in full: everything needed to redo the next tick after a
-        crash, as an envelope (the conductor serves it at P/state/<role>); the done is encoded once."""
+        crash, as an envelope (the conductor serves it at P/state/<role>); the done is encoded once.
+        state: the participant's state() after the step (asked for here when not given)."""
         if done.checkpoint_since is not None:
             done = replace(done, checkpoint_since=None)
         encoded = done.encode()
         checkpoint = {"tick": done.tick, "impl": self.impl, "state_format": self.participant.state_format,
-                      "state": self.participant.state(), "rng": self.ctx.rng.packed_state(),
+                      "state": self.participant.state() if state is None else state,
+                      "rng": self.ctx.rng.packed_state(),
                       "seqs": self.seqs, "done": encoded,
                       "own": {e: [[s, b] for s, b in sorted(h.items())] for e, h in sorted(self.own.items())}}
         return Done.with_checkpoint(encoded, Envelope(done.tick, self.role, done.tick + 1, checkpoint).encode())
