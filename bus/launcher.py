@@ -152,24 +152,16 @@ class LocalStack:
 
     def stop(self, grace_s: float = STOP_GRACE_S) -> None:
         """Wait up to grace_s for the processes to leave (0: a failed start, stop them now), then the router."""
-        deadline = time.monotonic() + grace_s
-        for name, process in self.processes.items():
-            if name == "router":
-                continue
-            try:
-                process.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
-        router = self.processes.get("router")
-        if router is not None:
-            terminate(router, 5.0)
+        self._leave(grace_s)
 
     def abort(self, grace_s: float = 2.0) -> None:
         """SIGTERM every process at once (a run whose conductor failed cannot finish: none is waited for),
         SIGKILL what has not left after grace_s, the router last."""
+        self._leave(grace_s, sigterm=True)
+
+    def _leave(self, grace_s: float, sigterm: bool = False) -> None:
         roles = [p for name, p in self.processes.items() if name != "router"]
-        for process in roles:
+        for process in roles if sigterm else []:
             if process.poll() is None:
                 process.terminate()
         deadline = time.monotonic() + grace_s
