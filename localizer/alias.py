@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from localizer.motion import wrap
+from localizer.sensor_model import thesis_similarity
 
 #: share of calibration poses whose half-turned pose scores like a true pose, from which a floor is aliased
 ALIAS_SHARE = 0.25
@@ -42,18 +43,7 @@ def half_turn(poses: np.ndarray, centre: tuple[float, float]) -> np.ndarray:
     return out
 
 
-def similarities(model: Any, readings_m: np.ndarray, poses: np.ndarray, span2: np.ndarray) -> np.ndarray:
-    """The thesis's similarity of (S,) readings (NaN unusable) at (N, 3) poses on every usable sensor -> (N,)."""
-    usable = np.isfinite(readings_m)
-    diff = np.where(usable[None, :], readings_m[None, :] - model.simulate(poses), 0.0)
-    w_max = float(np.sqrt(np.where(usable, span2, 0.0).sum()))
-    if w_max == 0:
-        return np.zeros(poses.shape[0])
-    return np.clip(1.0 - np.sqrt((diff * diff).sum(axis=1)) / w_max, 0.0, 1.0)
-
-
-def half_turn_aliased(model: Any, inside: Any, poses: np.ndarray, readings_m: np.ndarray, q05: float,
-                      span2: np.ndarray) -> float:
+def half_turn_aliased(model: Any, inside: Any, poses: np.ndarray, readings_m: np.ndarray, q05: float) -> float:
     """The share of calibration poses (N, 3) whose readings (N, S) score at least q05 at the half-turned pose
     (kept on the enclosed area; a turned pose off it counts as unlike)."""
     centre = enclosed_centre(inside)
@@ -61,8 +51,7 @@ def half_turn_aliased(model: Any, inside: Any, poses: np.ndarray, readings_m: np
     keep = inside.is_free(turned[:, :2])
     if not keep.any():
         return 0.0
-    diff = readings_m[keep] - model.simulate(turned[keep])
-    sim = 1.0 - np.sqrt((diff * diff).sum(axis=1)) / float(np.sqrt(span2.sum()))
+    sim = thesis_similarity(readings_m[keep], model.simulate(turned[keep]), model.layout.span2_m2)
     return float(np.count_nonzero(sim >= q05)) / poses.shape[0]
 
 
@@ -73,8 +62,6 @@ class AliasGuard:
     def __init__(self, model: Any, inside: Any, power: float, jump_m: float):
         self.model, self.inside, self.power, self.jump_m = model, inside, float(power), float(jump_m)
         self.centre = enclosed_centre(inside)
-        layout = model.layout
-        self._span2 = (layout.max_m - layout.min_m) ** 2
         self.log_odds = 0.0
         self.last: tuple[float, float, float] | None = None     # (x_m, y_m, travel_m) of the previous cycle
 
@@ -90,8 +77,8 @@ class AliasGuard:
             if moved > self.jump_m + abs(travel_m - self.last[2]):
                 self.log_odds = 0.0
         turned = half_turn(pose[None, :], self.centre)
-        sims = similarities(self.model, np.asarray(readings_m, dtype=np.float64), np.vstack([pose[None, :3], turned]),
-                            self._span2)
+        sims = thesis_similarity(np.asarray(readings_m, dtype=np.float64),
+                                 self.model.simulate(np.vstack([pose[None, :3], turned])), self.model.layout.span2_m2)
         if not self.inside.is_free(turned[:, :2])[0]:
             sims[1] = 0.0
         step = self.power * (math.log(max(float(sims[0]), 1e-9)) - math.log(max(float(sims[1]), 1e-9)))

@@ -18,7 +18,7 @@ from localizer.estimate import RuleTracker, second_mode
 from localizer.likelihood import DistanceField
 from localizer.mcl import Update
 from localizer.motion import Kinematics, move, wrap
-from localizer.sensor_model import SensorModel, sensor_origins
+from localizer.sensor_model import SensorModel, sensor_origins, thesis_similarity
 
 TWO_PI = 2.0 * math.pi
 
@@ -47,8 +47,6 @@ class AMCL:
         self.alias = None                 # a localizer.alias.AliasGuard on a half-turn aliased floor
         self.bounds_m = plan.bounds_m
         self.cone = self._cone(model)
-        layout = model.layout
-        self._span2 = (layout.max_m - layout.min_m) ** 2
 
     # --- initial spread and motion ------------------------------------------------------------
     def init_known(self, x_m: float, y_m: float, theta_rad: float, pos_std_m: float, theta_std_rad: float,
@@ -116,11 +114,8 @@ class AMCL:
         return ll, used
 
     def thesis_similarity(self, readings_m: np.ndarray, pose: np.ndarray) -> float:
-        usable = np.isfinite(readings_m)
-        sim = self.model.simulate(pose[None, :])[0]
-        diff = np.where(usable, readings_m - sim, 0.0)
-        w_max = math.sqrt(float(np.where(usable, self._span2, 0.0).sum()))
-        return 0.0 if w_max == 0 else max(0.0, 1.0 - math.sqrt(float((diff * diff).sum())) / w_max)
+        """The thesis's similarity of (S,) readings (NaN unusable) at one pose (3,), on every usable sensor."""
+        return float(thesis_similarity(readings_m, self.model.simulate(pose[None, :]), self.model.layout.span2_m2)[0])
 
     # --- resampling ---------------------------------------------------------------------------
     def _bins(self, p: np.ndarray) -> np.ndarray:

@@ -16,7 +16,7 @@ import numpy as np
 
 from bus import detmath
 from localizer.alias import half_turn_aliased
-from localizer.sensor_model import SensorModel
+from localizer.sensor_model import SensorModel, thesis_similarity
 
 TWO_PI = 2.0 * np.pi
 #: displacements tried for the resolution: 5 mm doubling up to 1.28 m
@@ -38,25 +38,16 @@ class Calibration:
     half_turn_alike: float = 0.0
 
 
-def similarity(readings_m: np.ndarray, simulated_m: np.ndarray, span2: np.ndarray) -> np.ndarray:
-    """(N, S) readings, (N, S) predictions, (S,) squared sensor spans -> (N,) thesis similarity 1 − W / W_max."""
-    diff = readings_m - simulated_m
-    w = np.sqrt((diff * diff).sum(axis=1))
-    w_max = float(np.sqrt(span2.sum()))
-    return np.clip(1.0 - w / w_max, 0.0, 1.0)
-
-
 def calibrate(model: SensorModel, free: Any, inside: Any, rng: Any, n_poses: int = 256) -> Calibration:
     """Measure the true-pose similarity and the resolution on the map (free: where poses are drawn, inside:
     the enclosed area an offset pose must stay in). Draws from rng: 3 n_poses for the poses, the sensors'
     randomness, n_poses for the offset directions."""
-    layout = model.layout
-    span2 = (layout.max_m - layout.min_m) ** 2
+    span2 = model.layout.span2_m2
     xy = free.sample(rng, n_poses)
     theta = np.asarray(rng.uniform_array(n_poses)) * TWO_PI - np.pi
     poses = np.column_stack([xy, theta])
     readings = model.sense(poses, rng)
-    true_sim = similarity(readings, model.simulate(poses), span2)
+    true_sim = thesis_similarity(readings, model.simulate(poses), span2)
     mean, std = float(true_sim.mean()), float(true_sim.std())
     ordered = np.sort(true_sim)
     q01 = float(ordered[int(0.01 * (n_poses - 1))])
@@ -70,10 +61,10 @@ def calibrate(model: SensorModel, free: Any, inside: Any, rng: Any, n_poses: int
         keep = inside.is_free(moved[:, :2])
         if not keep.any():
             continue
-        drop = float((true_sim[keep] - similarity(readings[keep], model.simulate(moved[keep]), span2)).mean())
+        drop = float((true_sim[keep] - thesis_similarity(readings[keep], model.simulate(moved[keep]), span2)).mean())
         if drop >= std:
             resolution = previous_delta + (delta - previous_delta) * (std - previous_drop) / (drop - previous_drop)
             break
         previous_delta, previous_drop = float(delta), drop
-    alike = half_turn_aliased(model, inside, poses, readings, q05, span2)
+    alike = half_turn_aliased(model, inside, poses, readings, q05)
     return Calibration(mean, std, q01, q05, resolution, n_poses, alike)

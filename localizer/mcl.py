@@ -48,7 +48,7 @@ from bus import detmath
 from localizer.alias import half_turn
 from localizer.estimate import LocalizedRule, RuleTracker, dispersion, dispersion_about, second_mode
 from localizer.motion import Kinematics, move, wrap
-from localizer.sensor_model import Scratch, SensorModel, sensor_origins
+from localizer.sensor_model import Scratch, SensorModel, sensor_origins, thesis_similarity
 from maps.polygon_map import FreeGrid
 
 TWO_PI = 2.0 * np.pi
@@ -116,8 +116,7 @@ class ThesisMCL:
         self.tracking = False            # the resampling mode (module docstring)
         self.match_fast = 1.0            # the readings' smoothed similarity at the estimate (match_alpha > 0)
         self.alias = None                # a localizer.alias.AliasGuard on a half-turn aliased floor
-        layout = model.layout
-        self._span2 = (layout.max_m - layout.min_m) ** 2
+        self._span2 = model.layout.span2_m2
         self._scratch = Scratch()        # the similarity's work arrays, kept between updates
 
     # --- initial spread -----------------------------------------------------------------------
@@ -278,10 +277,7 @@ class ThesisMCL:
 
     def match(self, readings_m: np.ndarray, pose: np.ndarray) -> float:
         """The thesis's similarity of (S,) readings (NaN unusable) at one pose (3,), on every usable sensor."""
-        usable = np.isfinite(readings_m)
-        diff = np.where(usable, readings_m - self.model.simulate(pose[None, :])[0], 0.0)
-        w_max = float(np.sqrt(np.where(usable, self._span2, 0.0).sum()))
-        return 0.0 if w_max == 0 else max(0.0, 1.0 - float(np.sqrt((diff * diff).sum())) / w_max)
+        return float(thesis_similarity(readings_m, self.model.simulate(pose[None, :]), self._span2)[0])
 
     def replace_map(self, model: SensorModel, plan: Any) -> None:
         """Use an updated map from now on (functional/map_updates)."""

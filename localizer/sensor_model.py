@@ -39,6 +39,11 @@ class SensorLayout:
         return np.zeros(self.n_sensors) if self.error_m is None else np.asarray(self.error_m, dtype=np.float64)
 
     @property
+    def span2_m2(self) -> np.ndarray:
+        """(S,) squared span (max_m - min_m) ** 2 of each sensor: W_max's terms in the thesis's similarity."""
+        return (self.max_m - self.min_m) ** 2
+
+    @property
     def n_sensors(self) -> int:
         return int(self.x_m.shape[0])
 
@@ -71,6 +76,17 @@ class SensorLayout:
         return SensorLayout(radius_m * detmath.cos(yaw), radius_m * detmath.sin(yaw), yaw, np.full(n, aperture_rad),
                             np.full(n, n_rays, dtype=np.int64), np.full(n, min_m), np.full(n, max_m),
                             np.full(n, error))
+
+
+def thesis_similarity(readings_m: np.ndarray, simulated_m: np.ndarray, span2_m2: np.ndarray) -> np.ndarray:
+    """The thesis's similarity 1 − W / W_max (localizer.mcl) of readings (S,) or (N, S) (NaN: unusable) to (N, S)
+    predictions, on every usable sensor, with span2_m2 (S,) (SensorLayout.span2_m2) -> (N,) in [0, 1] (0 when no
+    sensor is usable)."""
+    usable = np.isfinite(readings_m)
+    diff = np.where(usable, readings_m - simulated_m, 0.0)
+    w_max = np.sqrt(np.where(usable, span2_m2, 0.0).sum(axis=-1))
+    w = np.sqrt((diff * diff).sum(axis=1))
+    return np.where(w_max > 0, np.clip(1.0 - w / np.where(w_max > 0, w_max, 1.0), 0.0, 1.0), 0.0)
 
 
 def sensor_origins(poses: np.ndarray, layout: SensorLayout) -> tuple[np.ndarray, np.ndarray]:
