@@ -45,6 +45,8 @@ class AMCL:
         self.w_fast = 0.0
         self.match_fast = 1.0             # the estimate's similarity, smoothed with alpha_fast (recovery)
         self.alias = None                 # a localizer.alias.AliasGuard on a half-turn aliased floor
+        self.rival = None                 # a localizer.rival.RivalCloud (calibrated rule, global start)
+        self.peak = None                  # a localizer.peak.PeakTest (calibrated rule)
         self.bounds_m = plan.bounds_m
         self.cone = self._cone(model)
 
@@ -68,6 +70,8 @@ class AMCL:
 
     def motion(self, encoders: Mapping[str, float], dt_s: float) -> None:
         self.particles = move(self.particles, encoders, dt_s, self.kinematics, self.rng)
+        if self.rival is not None:
+            self.rival.motion(encoders, dt_s)
 
     def _cone(self, model: SensorModel) -> ConeModel | None:
         c = self.c
@@ -78,6 +82,9 @@ class AMCL:
     def replace_map(self, model: SensorModel, plan: Any) -> None:
         self.model, self.free, self.inside = model, plan.free_grid, plan.inside_grid
         self.cone = self._cone(model)
+        for guard in (self.rival, self.peak):
+            if guard is not None:
+                guard.replace_map(model, plan)
         self.field = DistanceField(plan.segments_m, plan.bounds_m, self.c.table_cell_m, cap_m=4 * self.c.sigma_hit_m)
 
     # --- sensor model -------------------------------------------------------------------------
@@ -173,12 +180,16 @@ class AMCL:
             self.particles[:, :3] = half_turn(self.particles[:, :3], self.alias.centre)
             pose = half_turn(pose[None, :], self.alias.centre)[0]
         probability = self.thesis_similarity(readings_m, pose)
+        rival_wins = self.rival is not None and self.rival.update(readings_m, pose)
+        if self.peak is not None:
+            self.peak.update(readings_m, pose, self.tracker.travel_m)
         if c.localized_rule == "calibrated":
             # one pose's similarity scatters about the calibrated mean; its smoothed value is what the rule judges
             smoothed = self.match_fast + c.alpha_fast * (probability - self.match_fast)
             second = 0.0 if self.tracker.rule.second_mode >= 1.0 else \
                 second_mode(self.particles[:, :2], weights, pose[:2], c.group_radius_m)
-            self.tracker.update(smoothed, spread, grouped, smoothed, second, self.alias is None or self.alias.clear)
+            self.tracker.update(smoothed, spread, grouped, smoothed, second,
+                                all(g is None or g.clear for g in (self.alias, self.rival, self.peak)))
         else:
             self.tracker.update(probability, spread, grouped)
         p_random = max(0.0, 1.0 - self.w_fast / self.w_slow) if self.w_slow > 0 else 0.0
@@ -191,6 +202,9 @@ class AMCL:
             if self.match_fast < c.relocalize_below:
                 p_random = max(p_random, c.recovery_fraction)
         poses = self.resample(weights, p_random)
+        if rival_wins:                    # the rival explains the readings better: a share of its particles taken in
+            k = max(1, int(round(c.relocalize_fraction * poses.shape[0])))
+            poses[-k:] = self.rival.draw(k)
         self.particles = np.column_stack([poses, np.full(poses.shape[0], 1.0 / poses.shape[0])])
         empty = np.zeros(0, dtype=np.int64)
         return Update(pose, probability, spread, grouped, p_random > 0, empty, np.zeros(0), np.zeros((0, 2)),

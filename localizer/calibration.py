@@ -38,15 +38,17 @@ class Calibration:
     half_turn_alike: float = 0.0
 
 
-def calibrate(model: SensorModel, free: Any, inside: Any, rng: Any, n_poses: int = 256) -> Calibration:
+def calibrate(model: SensorModel, free: Any, inside: Any, rng: Any, n_poses: int = 256,
+              world: SensorModel | None = None) -> Calibration:
     """Measure the true-pose similarity and the resolution on the map (free: where poses are drawn, inside:
-    the enclosed area an offset pose must stay in). Draws from rng: 3 n_poses for the poses, the sensors'
-    randomness, n_poses for the offset directions."""
+    the enclosed area an offset pose must stay in). world: the model the readings are simulated with (an exact
+    ray cast, as the world reads; default `model`), so the table's quantisation counts as the sensors' error.
+    Draws from rng: 3 n_poses for the poses, the sensors' randomness, n_poses for the offset directions."""
     span2 = model.layout.span2_m2
     xy = free.sample(rng, n_poses)
     theta = np.asarray(rng.uniform_array(n_poses)) * TWO_PI - np.pi
     poses = np.column_stack([xy, theta])
-    readings = model.sense(poses, rng)
+    readings = (model if world is None else world).sense(poses, rng)
     true_sim = thesis_similarity(readings, model.simulate(poses), span2)
     mean, std = float(true_sim.mean()), float(true_sim.std())
     ordered = np.sort(true_sim)

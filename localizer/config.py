@@ -93,6 +93,9 @@ class LocalizerConfig:
     localized_match: float | None = None       # the readings' smoothed similarity at the estimate must exceed it
     localized_second_mode: float | None = None  # a cluster away from the group must weigh less than this share
     half_turn_guard: bool = True                # calibrated rule: weigh the estimate against its half turn (aliased floors)
+    rival_cloud: bool = True                    # calibrated rule, global start: weigh the estimate against a rival search
+    localized_peak_m: float = 0.10              # calibrated rule: no pose this far from the estimate scores better (0: off)
+    rival_radius_m: float | None = None         # ... for the best pose farther than this from the estimate (group_radius_m)
     cone_beams: int = 5
     likelihood_beams: int | None = None
 

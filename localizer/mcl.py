@@ -52,6 +52,9 @@ from localizer.sensor_model import Scratch, SensorModel, sensor_origins, thesis_
 from maps.polygon_map import FreeGrid
 
 TWO_PI = 2.0 * np.pi
+#: the calibrated rule's match at the estimate leaves out at most this share of the readings, those longer than the
+#: map says by the most (a wall missing from the world)
+MATCH_OUTLIER_SHARE = 0.25
 
 
 @dataclass(frozen=True)
@@ -116,6 +119,8 @@ class ThesisMCL:
         self.tracking = False            # the resampling mode (module docstring)
         self.match_fast = 1.0            # the readings' smoothed similarity at the estimate (match_alpha > 0)
         self.alias = None                # a localizer.alias.AliasGuard on a half-turn aliased floor
+        self.rival = None                # a localizer.rival.RivalCloud (calibrated rule, global start)
+        self.peak = None                 # a localizer.peak.PeakTest (calibrated rule)
         self._span2 = model.layout.span2_m2
         self._scratch = Scratch()        # the similarity's work arrays, kept between updates
 
@@ -147,6 +152,8 @@ class ThesisMCL:
     def motion(self, encoders: Mapping[str, float], dt_s: float) -> None:
         """Move every particle by one encoder reading through the kinematic model, with noise."""
         self.particles = move(self.particles, encoders, dt_s, self.kinematics, self.rng)
+        if self.rival is not None:
+            self.rival.motion(encoders, dt_s)
 
     def similarity(self, readings_m: np.ndarray, poses: np.ndarray, prior: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(S,) real readings (NaN = unusable), (N, 3) poses, (N,) prior probabilities ->
@@ -252,10 +259,16 @@ class ThesisMCL:
             # the best particle is scored on the readings its distance filter kept; every reading judges the estimate
             self.match_fast += p.match_alpha * (self.match(readings_m, best_pose) - self.match_fast)
             relocalized = relocalized or self.match_fast < p.relocalize_below
-        if relocalized:
+        rival_wins = self.rival is not None and self.rival.update(readings_m, best_pose)
+        if self.peak is not None:
+            self.peak.update(readings_m, best_pose, self.tracker.travel_m)
+        if relocalized or rival_wins:
             k = int(round(p.relocalize_fraction * particles.shape[0]))
             if k:
                 particles[-k:] = self._uniform(k)
+                if rival_wins:             # the rival explains the readings better: take its particles in instead
+                    particles[-k:, :3], particles[-k:, 3] = self.rival.draw(k), 0.0
+            relocalized = True
         self.particles = particles
         if p.estimate_mean:
             spread, grouped = dispersion_about(particles[:, :2], particles[:, 3], best_pose[:2], p.rule)
@@ -264,7 +277,7 @@ class ThesisMCL:
         second = 0.0 if p.rule.second_mode >= 1.0 else \
             second_mode(particles[:, :2], np.ones(particles.shape[0]), best_pose[:2], p.rule.group_radius_m)
         self.tracker.update(best_probability, spread, grouped, self.match_fast, second,
-                            self.alias is None or self.alias.clear)
+                            all(g is None or g.clear for g in (self.alias, self.rival, self.peak)))
         self.tracking = not relocalized and (self.tracking or self.tracker.localized)
         ox, oy = sensor_origins(best_pose[None, :], self.model.layout)
         angle = best_pose[2] + self.model.layout.yaw_rad[filtered]
@@ -276,12 +289,26 @@ class ThesisMCL:
                       hits, points.reshape(-1, 2), longer)
 
     def match(self, readings_m: np.ndarray, pose: np.ndarray) -> float:
-        """The thesis's similarity of (S,) readings (NaN unusable) at one pose (3,), on every usable sensor."""
-        return float(thesis_similarity(readings_m, self.model.simulate(pose[None, :]), self._span2)[0])
+        """The thesis's similarity of (S,) readings (NaN unusable) at one pose (3,) on every usable sensor but at most
+        MATCH_OUTLIER_SHARE of them, those longer than the map says by the most beyond the distance filter's margin (a
+        mapped wall gone: a minority of readings; a wrong pose is contradicted by shorter readings as well)."""
+        p = self.params
+        simulated = self.model.simulate(pose[None, :])
+        excess = readings_m - simulated[0] - (p.filter_margin_m + p.filter_margin_frac * simulated[0])
+        excess = np.where(np.isfinite(readings_m), excess, -np.inf)
+        cap = int(MATCH_OUTLIER_SHARE * readings_m.shape[0])
+        worst = np.argsort(-excess, kind="stable")[:cap]
+        drop = worst[excess[worst] > 0]
+        kept = readings_m.copy()
+        kept[drop] = np.nan
+        return float(thesis_similarity(kept, simulated, self._span2)[0])
 
     def replace_map(self, model: SensorModel, plan: Any) -> None:
         """Use an updated map from now on (functional/map_updates)."""
         self.model, self.free, self.inside = model, plan.free_grid, plan.inside_grid
+        for guard in (self.rival, self.peak):
+            if guard is not None:
+                guard.replace_map(model, plan)
 
     # --- checkpoint ---------------------------------------------------------------------------
     def state(self) -> dict:

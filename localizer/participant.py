@@ -11,6 +11,8 @@ from bus.participant import Context, Participant, Snapshot
 from localizer.alias import ALIAS_SHARE, AliasGuard
 from localizer.calibration import calibrate
 from localizer.config import LocalizerConfig, check_table, parse_config, sensor_layout
+from localizer.peak import PeakTest
+from localizer.rival import RivalCloud
 from localizer.estimate import decimate, estimate_entry
 from localizer.sensor_model import SensorModel
 from maps.polygon_map import PolygonMap
@@ -119,8 +121,9 @@ class Localizer(Participant):
         model = self._model(self.base_plan, [])
         self.calibration = None
         if given.needs_calibration:
+            world = SensorModel(self.base_plan.segments_m, self.base_plan.bounds_m, self.layout, "exact")
             self.calibration = calibrate(model, self.base_plan.free_grid, self.base_plan.inside_grid, self.rng,
-                                         given.calibration_poses)
+                                         given.calibration_poses, world)
         free = self.base_plan.free_grid
         self.config = given.resolved(self.robot, bounds, self.calibration, free.free_index.size * free.cell_m ** 2)
         self.filter = self._make_filter(self.base_plan, model)
@@ -128,6 +131,15 @@ class Localizer(Participant):
                 self.config.localized_rule == "calibrated" and self.calibration.half_turn_alike >= ALIAS_SHARE:
             self.filter.alias = AliasGuard(model, self.base_plan.inside_grid, self.config.search_power,
                                            self.config.group_radius_m)
+        if self.config.rival_cloud and self.calibration is not None and self.config.localized_rule == "calibrated" \
+                and self.config.init != "known":
+            self.filter.rival = RivalCloud(model, self.base_plan.free_grid, self.base_plan.inside_grid,
+                                           self.config.kinematics(self.robot), RivalCloud.size_for(self.config.particles),
+                                           self.config.search_power,
+                                           self.config.rival_radius_m or self.config.group_radius_m, self.rng)
+        if self.config.localized_peak_m > 0 and self.calibration is not None and self.config.localized_rule == "calibrated":
+            self.filter.peak = PeakTest(model, self.base_plan.inside_grid, self.config.localized_peak_m,
+                                        self.config.alpha_fast, self.config.group_radius_m)
         self.travel_m = 0.0
         self.filter.tracker.min_travel_m = 0.0 if self.config.init == "known" else float(self.config.localized_travel_m)
         self._initialise()
@@ -162,6 +174,8 @@ class Localizer(Participant):
             self.filter.init_uniform(within)
         else:
             self.filter.init_uniform()
+        if self.filter.rival is not None:
+            self.filter.rival.init_uniform()
 
     # --- the tick -------------------------------------------------------------------------------
     def _apply_map_updates(self, entry: Any) -> None:
@@ -263,7 +277,9 @@ class Localizer(Participant):
         return {"impl": self.config.impl, "filter": self.filter.state(), "rng": self.rng.state(),
                 "dropped": self.dropped, "map_version": self.map_version, "map_ops": self.map_ops, "last": last,
                 "travel_m": self.travel_m,
-                **({"alias": self.filter.alias.state()} if self.filter.alias is not None else {})}
+                **({"alias": self.filter.alias.state()} if self.filter.alias is not None else {}),
+                **({"rival": self.filter.rival.state()} if self.filter.rival is not None else {}),
+                **({"peak": self.filter.peak.state()} if self.filter.peak is not None else {})}
 
     def restore(self, state: dict[str, Any]) -> None:
         self.rng.restore(state["rng"])
@@ -278,6 +294,10 @@ class Localizer(Participant):
             self.filter.restore(state["filter"])
             if self.filter.alias is not None and state.get("alias") is not None:
                 self.filter.alias.restore(state["alias"])
+            if self.filter.rival is not None and state.get("rival") is not None:
+                self.filter.rival.restore(state["rival"])
+            if self.filter.peak is not None and state.get("peak") is not None:
+                self.filter.peak.restore(state["peak"])
         elif self.last is not None:
             x, y, theta = (float(v) for v in self.last["pose"])
             self.filter.init_known(x, y, theta, self.config.init_pos_std_m, self.config.init_theta_std_rad,

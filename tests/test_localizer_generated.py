@@ -8,6 +8,7 @@ import pytest
 from bus.inproc import run_scenario
 from bus.launcher import run_zenoh
 from bus.r250 import R250
+from localizer.alias import ALIAS_SHARE
 from localizer.cone import ConeModel, rank_weights
 from localizer.config import PARTICLES_MAX, PARTICLES_MIN, PARTICLES_PER_M2, parse_config, particles_for
 from localizer.estimate import LocalizedRule, RuleTracker
@@ -111,6 +112,9 @@ def test_amcl_escapes_a_confident_pose_one_metre_down_the_corridor(small_floor):
 
 def test_a_generated_floor_runs_the_same_in_process_and_over_zenoh(small_floor, tmp_path):
     scenario = load_scenario(small_floor).with_overrides(ticks=60)
+    role = _role(Localizer, scenario)
+    assert role.calibration.half_turn_alike >= ALIAS_SHARE and role.filter.alias is not None   # the half-turn guard runs
+    assert role.filter.rival is not None                                                       # and the rival cloud
     first = run_scenario(scenario)
     assert run_scenario(scenario).fingerprint == first.fingerprint
     over_zenoh = run_zenoh(scenario, tmp_path / "z", "det-floor", record=False)
