@@ -205,3 +205,25 @@ def test_map_updates_reach_the_sensor_model(tmp_path):
     bad = {"functional/map_updates": Entry({"version": 2, "ops": [{"op": "remove", "id": "nope"}]}, 2, 1)}
     loc.step(3, Snapshot("localizer", 3, frozenset(Localizer.reads), bad))
     assert loc.dropped == 1 and loc.map_version == 1
+
+
+def test_checkpoint_restores_the_rival_search_and_the_peak_test(tmp_path):
+    """The calibrated rule from a global start: the rival cloud's particles and evidence and the peak test's
+    smoothed similarities are part of the checkpoint, so a restored twin writes the same bytes."""
+    scenario = load_scenario(write_scenario(tmp_path, 'init = "uniform"\nlocalized_rule = "calibrated"'))
+    loc, _ = run_ticks(scenario, ticks=5)
+    assert loc.filter.rival is not None and loc.filter.peak is not None and loc.filter.peak.fast is not None
+    state = loc.state()
+    spec = scenario.role("localizer")
+    twin = Localizer()
+    twin.setup(Context("localizer", scenario, spec.params, R250(1234), scenario.dt_s, scenario.seed))
+    twin.restore(state)
+    assert twin.filter.rival.particles.tobytes() == loc.filter.rival.particles.tobytes()
+    assert twin.filter.rival.log_odds == loc.filter.rival.log_odds
+    assert twin.filter.peak.fast.tobytes() == loc.filter.peak.fast.tobytes()
+    readings = loc.filter.model.sense(loc.filter.particles[:1, :3], R250(8))[0]
+    entries = {"world/ranges": Entry({"ranges_m": readings}, 5, 6)}
+    snap = Snapshot("localizer", 6, frozenset(Localizer.reads), entries)
+    assert encode_value(twin.step(6, snap)) == encode_value(loc.step(6, snap))
+    assert twin.filter.rival.particles.tobytes() == loc.filter.rival.particles.tobytes()
+    assert loc.filter.rival.particles.tobytes() != state["rival"]["particles"].tobytes()    # the step updated it
