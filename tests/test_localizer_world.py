@@ -25,8 +25,8 @@ def errors_of(job):
 
 def test_pipca_corridor_the_shared_tracking_filter_keeps_the_pose_against_the_encoders_drift():
     """PIPCA's experiment (known start, 100 particles), the first 16 m of corridor: with each particle's own
-    filter the cloud follows the encoders' drift (measured 10.1 cm mean, seeds 2 / 3: 8.9 / 17.5); every
-    particle compared on the best's readings, 6.0 cm (5.2 / 6.8)."""
+    filter the cloud follows the encoders' drift (measured 10.1 cm mean); every particle compared on the
+    best's readings, 6.6 cm (the experiment's parameters: k = 200, the group-mean estimate, 2 mm jitter)."""
     job = jobs_pipca(SimpleNamespace(seeds=1, ticks=450, impl="thesis"))[0]
     assert job["params"]["tracking_filter_shared"] is True
     mean_cm = {}

@@ -41,11 +41,25 @@ RULE_NOTE = "localized rule: the thesis's constants (localized_rule = \"thesis\"
 PIPCA_DISPERSION_M = 0.10
 #: Particle jitter and likelihood-field width for the PIPCA robot (30 x 50 cm at 0.7 m/s, sonars to 5 m):
 #: the defaults suit the 6 x 8 cm Trinity robot; with them 100 particles lose the pose in the corridor.
-PIPCA_NOISE = {"noise_xy_m": 0.005, "noise_theta_rad": 0.01, "sigma_hit_m": 0.2}
+#: A 2 mm jitter: the cloud 1.3 cm wide (5 mm: 4.3 cm; the thesis measured 2.83 cm); a heading
+#: jitter of 0.003 rad instead of 0.01 raised the error (3 seeds: 4.6 against 4.0 cm).
+PIPCA_NOISE = {"noise_xy_m": 0.002, "noise_theta_rad": 0.01, "sigma_hit_m": 0.2}
 #: Every particle compared on the readings the previous best keeps: with each particle's own filter the
 #: converged cloud ignores the sensors that would correct it along the corridor and follows the encoders'
-#: drift (10 cm after 15 m; the PIPCA error 9.0 cm, with the shared filter 4.7-5.3 cm on two seeds).
+#: drift (10 cm after 15 m; the PIPCA error 9.0 cm, with the shared filter 4.88 cm over ten seeds).
 PIPCA_FILTER = {"tracking_filter_shared": True}
+#: The tracking weights sim ** k are a likelihood of length scale W_max / k (module docstring of
+#: localizer.mcl): PIPCA's 16 sonars to 5 m give W_max = 20 m, so Trinity's k = 30 (13 cm there) is 67 cm
+#: here and a particle 10 cm off along the corridor weighs nearly as much as the true pose; k = 200: 10 cm.
+#: The estimate is the group's weighted mean (the single best particle adds the readings' noise: seed 1,
+#: 4.1 -> 3.7 cm).
+PIPCA_TRACKING = {"selection_power": 200, "estimate": "group_mean"}
+#: Trinity, unknown start, every particle count: the shared tracking filter (as PIPCA's) and k = 60 (a
+#: tracking likelihood of 7 cm instead of 13). With each particle's own filter a 100-particle cloud that
+#: localized a few centimetres off explained away the sensors that would correct it; with k = 30 it stayed
+#: there (100 particles, 10 seeds: own filter 4 of 10 within 5 cm, 10.7 cm, 94 relocalizations; shared
+#: 7 of 10, 3.13 cm, none; shared and k = 60 8 of 10, 2.28 cm, none).
+GLOBAL_PARAMS = {"tracking_filter_shared": True, "selection_power": 60}
 
 
 def _fmt(v: Any, digits: int = 2) -> str:
@@ -64,7 +78,14 @@ def _mean(values: list) -> float | None:
 # --- experiment definitions: a list of jobs and a report ---------------------------------------------
 def jobs_global(args) -> list[dict]:
     return [{"set": n, "scenario": "trinity_tour", "seed": s, "ticks": args.ticks, "impl": args.impl,
-             "params": {"particles": n, "init": "uniform"}} for n in (100, 500, 1000) for s in range(1, args.seeds + 1)]
+             "params": {"particles": n, "init": "uniform", **GLOBAL_PARAMS}}
+            for n in (100, 500, 1000) for s in range(1, args.seeds + 1)]
+
+
+def _params_line(results: list[dict], skip: tuple = ()) -> str:
+    """The localizer parameters the experiment set (those of its first run, minus `skip`), one line."""
+    params = results[0]["job"]["params"] if results else {}
+    return "  parameters: " + ", ".join(f"{k} = {json.dumps(v)}" for k, v in params.items() if k not in skip)
 
 
 def report_global(results: list[dict]) -> list[str]:
@@ -94,7 +115,11 @@ def report_global(results: list[dict]) -> list[str]:
                      f"{_fmt(_mean([m['dispersion_cm'] for m in ok])):>5}; {_fmt(_mean([m['grouped'] for m in ok])):>4} | "
                      f"{tm[4]:>4}; {tm[5]:>4}")
         lines.append(f"success {len(ok)}/{len(ms)} ({100 * len(ok) / len(ms):.0f} %) | thesis {100 * tm[6]:.0f} %; "
-                     f"relocalizations after localizing: {sum(m.get('relocalizations', 0) for m in ok)} | thesis 0")
+                     f"relocalizations after localizing: {sum(m.get('relocalizations', 0) for m in ok)} | thesis 0; "
+                     f"within 5 cm after localizing: {sum(1 for m in ok if m['error_mean_cm'] < 5)}/{len(ms)} | thesis "
+                     f"{sum(1 for t in thesis.GLOBAL[n] if t and t[1] < 5)}/10")
+    if results:
+        lines.append(_params_line(results, skip=("particles",)))
     return lines
 
 
@@ -102,7 +127,7 @@ def jobs_pipca(args) -> list[dict]:
     return [{"set": "pipca", "scenario": "pipca", "seed": s, "ticks": args.ticks, "impl": args.impl,
              "params": {"particles": 100, "init": "known", "table_cell_m": 0.05, "table_n_theta": 180,
                         "localized_dispersion_m": PIPCA_DISPERSION_M, "group_radius_m": 0.15, **PIPCA_NOISE,
-                        **PIPCA_FILTER}}
+                        **PIPCA_FILTER, **PIPCA_TRACKING}}
             for s in range(1, args.seeds + 1)]
 
 
@@ -123,9 +148,7 @@ def _summary_lines(title: str, rows: list[dict], ref: dict) -> list[str]:
 
 
 def report_pipca(results: list[dict]) -> list[str]:
-    params = results[0]["job"]["params"] if results else {}
-    return _summary_lines("PIPCA, known start, 100 particles", results, thesis.LOCAL_PIPCA) + \
-        ["  parameters: " + ", ".join(f"{k} = {json.dumps(v)}" for k, v in params.items())]
+    return _summary_lines("PIPCA, known start, 100 particles", results, thesis.LOCAL_PIPCA) + [_params_line(results)]
 
 
 def jobs_relocalize(args) -> list[dict]:
