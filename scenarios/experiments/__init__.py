@@ -58,8 +58,10 @@ PIPCA_TRACKING = {"selection_power": 200, "estimate": "group_mean"}
 #: tracking likelihood of 7 cm instead of 13). With each particle's own filter a 100-particle cloud that
 #: localized a few centimetres off explained away the sensors that would correct it; with k = 30 it stayed
 #: there (100 particles, 10 seeds: own filter 4 of 10 within 5 cm, 10.7 cm, 94 relocalizations; shared
-#: 7 of 10, 3.13 cm, none; shared and k = 60 8 of 10, 2.28 cm, none).
-GLOBAL_PARAMS = {"tracking_filter_shared": True, "selection_power": 60}
+#: 7 of 10, 3.13 cm, none; shared and k = 60 8 of 10, 2.28 cm, none). The relocalization runs track so
+#: too (10 poses, cycles to relocalize with 100 / 500 / 1,000 particles: 1579 (7 found) / 1073 / 807 ->
+#: 1150 (9 found) / 921 / 885).
+TRINITY_TRACKING = {"tracking_filter_shared": True, "selection_power": 60}
 
 
 def _fmt(v: Any, digits: int = 2) -> str:
@@ -78,7 +80,7 @@ def _mean(values: list) -> float | None:
 # --- experiment definitions: a list of jobs and a report ---------------------------------------------
 def jobs_global(args) -> list[dict]:
     return [{"set": n, "scenario": "trinity_tour", "seed": s, "ticks": args.ticks, "impl": args.impl,
-             "params": {"particles": n, "init": "uniform", **GLOBAL_PARAMS}}
+             "params": {"particles": n, "init": "uniform", **TRINITY_TRACKING}}
             for n in (100, 500, 1000) for s in range(1, args.seeds + 1)]
 
 
@@ -153,7 +155,8 @@ def report_pipca(results: list[dict]) -> list[str]:
 
 def jobs_relocalize(args) -> list[dict]:
     return [{"set": n, "scenario": "trinity_tour", "seed": 1, "pose": i + 1, "ticks": args.ticks, "impl": args.impl,
-             "params": {"particles": n, "init": "known", "init_pose": list(WRONG_POSES[i]), "init_probability": 0.99}}
+             "params": {"particles": n, "init": "known", "init_pose": list(WRONG_POSES[i]), "init_probability": 0.99,
+                        **TRINITY_TRACKING}}
             for n in (100, 500, 1000) for i in range(min(args.seeds, len(WRONG_POSES)))]
 
 
@@ -175,6 +178,8 @@ def report_relocalize(results: list[dict]) -> list[str]:
         cells.append(f"{_fmt(_mean(ok), 1):>10} | {thesis.RELOCALIZE_MEANS[n]:>8}")
         cells[-1] += f" ({len(ok)}/{len(vals)})"
     lines.append("mean " + " ".join(cells))
+    if results:
+        lines.append(_params_line(results, skip=("particles", "init_pose")))
     return lines
 
 
