@@ -60,7 +60,8 @@ PIPCA_TRACKING = {"selection_power": 200, "estimate": "group_mean"}
 #: there (100 particles, 10 seeds: own filter 4 of 10 within 5 cm, 10.7 cm, 94 relocalizations; shared
 #: 7 of 10, 3.13 cm, none; shared and k = 60 8 of 10, 2.28 cm, none). The relocalization runs track so
 #: too (10 poses, cycles to relocalize with 100 / 500 / 1,000 particles: 1579 (7 found) / 1073 / 807 ->
-#: 1150 (9 found) / 921 / 885).
+#: 1150 (9 found) / 921 / 885), and the dynamic levels' (cycles localized on levels 1 / 2 / 3: 920 / 1003 /
+#: 930 -> 1029 / 1063 / 1068; error after localizing 2.75 / 1.63 / 3.97 -> 1.43 / 1.30 / 1.77 cm).
 TRINITY_TRACKING = {"tracking_filter_shared": True, "selection_power": 60}
 
 
@@ -185,9 +186,10 @@ def report_relocalize(results: list[dict]) -> list[str]:
 
 def jobs_dynamic(args) -> list[dict]:
     jobs = [{"set": level, "scenario": f"trinity_dynamic{level}", "seed": s, "ticks": args.ticks, "impl": args.impl,
-             "params": {"particles": 500, "init": "uniform"}} for level in (1, 2, 3) for s in range(1, args.seeds + 1)]
+             "params": {"particles": 500, "init": "uniform", **TRINITY_TRACKING}}
+            for level in (1, 2, 3) for s in range(1, args.seeds + 1)]
     jobs += [{"set": "3-known", "scenario": "trinity_dynamic3", "seed": s, "ticks": args.ticks, "impl": args.impl,
-              "params": {"particles": 500, "init": "known"}} for s in range(1, args.seeds + 1)]
+              "params": {"particles": 500, "init": "known", **TRINITY_TRACKING}} for s in range(1, args.seeds + 1)]
     return jobs
 
 
@@ -220,6 +222,8 @@ def report_dynamic(results: list[dict]) -> list[str]:
     if rows:
         lines += _summary_lines("Level 3 with a known start (4 cm, 4 degrees), 500 particles", rows,
                                 thesis.DYNAMIC3_KNOWN)
+    if results:
+        lines.append(_params_line(results, skip=("particles", "init")))
     return lines
 
 
