@@ -72,7 +72,7 @@ def test_with_unmapped_changes_the_tracking_filter_keeps_the_known_start():
     ignoring the sensors that disagree with the map keeps the estimate; without it the pose is lost."""
     job = {"scenario": "trinity_dynamic3", "seed": 1, "impl": "thesis", "params": {"particles": 500, "init": "known"}}
     with_filter = run_job(job)["metrics"]
-    # measured (seed 1): 0.90 cm mean, 6.3 cm max, 2557 cycles localized; the README's ten seeds: 0.95 cm, 2461
+    # measured (seed 1): 0.90 cm mean, 6.3 cm max, 2557 cycles localized; ten seeds with these parameters: 0.95 cm, 2461
     assert with_filter["error_all_mean_cm"] < 1.25 and with_filter["error_all_max_cm"] < 8.0
     assert with_filter["relocalizations"] == 0 and with_filter["cycles_localized"] > 2300
     assert with_filter["filtered_mean"] > 2
