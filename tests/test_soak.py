@@ -1,6 +1,6 @@
 """The soak: its judgement of leaks and slow-down on made-up samples, its refusal of durations a
 scenario cannot run, and a real soak of the default stack over Zenoh (marked `soak`; robot hours from
-SIMROB_SOAK_SIM_HOURS, default 0.05 h = 3600 ticks).
+SIMROB_SOAK_SIM_HOURS, default 1 h = 72,000 ticks).
 
     samples (tick, wall s, recording bytes, per process RSS / fds / CPU s) --judge--> problems
 """
@@ -13,7 +13,7 @@ import pytest
 from scenarios.soak import MEMORY_GROWTH, RATE_FALL, Sample, judge
 from tests.conftest import last_json, run_cli
 
-SOAK_SIM_HOURS = float(os.environ.get("SIMROB_SOAK_SIM_HOURS", "0.05"))
+SOAK_SIM_HOURS = float(os.environ.get("SIMROB_SOAK_SIM_HOURS", "1"))
 N = 100
 
 
