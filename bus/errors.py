@@ -1,6 +1,9 @@
 """The project's two error families: the user's files are wrong, or a component misbehaved at run time."""
 from __future__ import annotations
 
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2  # simrob's exit codes: done, a run failed, bad input
+ERROR_PREFIX = "simrob: error: "                # how simrob's stderr line of a bad input begins
+
 
 class ScenarioError(Exception):
     """A scenario (or a file it names) is wrong: says which file, which field and how to fix it."""

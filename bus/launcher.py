@@ -11,7 +11,7 @@ from typing import Callable
 
 from bus.acl import OPERATOR, ROUTER_USER, Credentials
 from bus.conductor import RECORDER
-from bus.errors import ScenarioError, SimulationError
+from bus.errors import ERROR_PREFIX, EXIT_BAD_INPUT, ScenarioError, SimulationError
 from bus.foreign import is_rust, rust_node_command
 from bus.inproc import RunResult
 from bus.process import free_port, run_conductor, wait_for_port
@@ -21,8 +21,6 @@ from bus.scenario import Scenario
 STOP_GRACE_S = 10.0
 ROUTER_START_S = 20.0  # the router listens within this, or the run fails
 STACK_FILE = "stack.json"
-EXIT_BAD_INPUT = 2  # simrob's exit code when a scenario or an option is wrong (a role process's check failed)
-ERROR_PREFIX = "simrob: error: "
 
 
 def terminate(process: subprocess.Popen, grace_s: float) -> None:

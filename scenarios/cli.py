@@ -9,9 +9,8 @@ import sys
 import time
 from pathlib import Path
 
-from bus.errors import ScenarioError, SimulationError
+from bus.errors import ERROR_PREFIX, EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, ScenarioError, SimulationError
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 BENCHES = ("stack", "clock", "world", "localizer", "recorder", "r250", "detmath", "planner")
 
 
@@ -585,7 +584,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except ScenarioError as exc:
-        print(f"simrob: error: {exc}", file=sys.stderr)
+        print(f"{ERROR_PREFIX}{exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except (SimulationError, ConnectionError) as exc:
         print(f"simrob: run failed: {exc}", file=sys.stderr)

@@ -181,12 +181,13 @@ def main_report(args) -> int:
     """`simrob report RUN [--out DIR]`; a folder that holds no recording is bad input (exit 2)."""
     import sys
 
+    from bus.errors import ERROR_PREFIX, EXIT_BAD_INPUT
     from recorder.errors import RecordingError
     try:
         path = write_report(args.run, args.out)
     except RecordingError as exc:
-        print(f"simrob: error: {exc}", file=sys.stderr)
-        return 2
+        print(f"{ERROR_PREFIX}{exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     print(f"report: {path}")
     return 0
 
